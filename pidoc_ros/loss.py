@@ -1,0 +1,55 @@
+"""PIDOC's loss L = MSE_NN + MSE_I + lam MSE_D (paper eq. 8-11), its terms kept apart.
+
+    MSE_NN = red |x_data - s x|^2               fit the free plant, scaled to the amplitude
+    MSE_I  = |x(t_0) - x_initial|^2              pin the first point
+    MSE_D  = red |(x_D'' - x'') + (x_D - x)|^2   the desired trajectory's residual
+
+red is a sum (the reference code, the default) or a mean (the paper's text). lam = inf keeps
+MSE_D alone, as the paper defines it; lam = 0 drops it.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+
+class LossTerms(NamedTuple):
+    nn: torch.Tensor
+    ic: torch.Tensor
+    desired: torch.Tensor
+
+    def total(self, lam: float) -> torch.Tensor:
+        if math.isinf(lam):
+            return self.desired
+        if lam == 0.0:
+            return self.nn + self.ic
+        return self.nn + self.ic + lam * self.desired
+
+    def as_floats(self) -> dict[str, float]:
+        return {name: float(value) for name, value in self._asdict().items()}
+
+
+def desired_trajectory(t, amplitude: float):
+    """x_D = Lam sin t with its two derivatives, for numpy arrays or tensors."""
+    sin, cos = (torch.sin, torch.cos) if isinstance(t, torch.Tensor) else (np.sin, np.cos)
+    return amplitude * sin(t), amplitude * cos(t), -amplitude * sin(t)
+
+
+def loss_terms(trajectory: torch.Tensor, x_data: torch.Tensor, x_initial: float,
+               desired: tuple[torch.Tensor, torch.Tensor], data_factor: float,
+               reduction: str) -> LossTerms:
+    """The three terms for a (3, N) trajectory (x, x', x'') on the window's samples.
+
+    `desired` is (x_D, x_D'') on the same samples; the first sample is t_0.
+    """
+    reduce = torch.sum if reduction == "sum" else torch.mean
+    x, x_ddot = trajectory[0], trajectory[2]
+    x_desired, x_ddot_desired = desired
+    data_misfit = x_data - data_factor * x
+    residual = (x_ddot_desired - x_ddot) + (x_desired - x)
+    return LossTerms(nn=reduce(data_misfit * data_misfit),
+                     ic=(x[0] - x_initial) ** 2,
+                     desired=reduce(residual * residual))

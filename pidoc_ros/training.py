@@ -1,0 +1,156 @@
+"""Training PIDOC on one window: one Adam step, then scipy's L-BFGS-B to its own stopping rule.
+
+This is the reference code's optimiser (TensorFlow 1's ScipyOptimizerInterface wraps the same
+scipy routine). The run records the loss at every iterate, can report progress, and can be
+cancelled from another thread between two iterations.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.optimize
+import torch
+from threadpoolctl import threadpool_limits
+
+from .config import PidocConfig
+from .loss import LossTerms, desired_trajectory, loss_terms
+from .network import TrajectoryNet
+
+ADAM_LEARNING_RATE = 1e-3
+ADAM_EPSILON = 1e-8
+
+Progress = Callable[[int, float], None]
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss or its gradient became NaN or infinite."""
+
+
+@dataclass
+class TrainResult:
+    theta: torch.Tensor
+    iterations: int
+    evaluations: int
+    stop_reason: str
+    train_time_s: float
+    loss_history: np.ndarray
+    loss_terms: dict[str, float]
+    cancelled: bool = False
+    final_loss: float = field(init=False)
+
+    def __post_init__(self):
+        self.final_loss = float(self.loss_history[-1])
+
+    @property
+    def mean_loss(self) -> float:
+        """The paper's L_bar: the mean over all iterates, the early huge ones included."""
+        return float(np.mean(self.loss_history))
+
+
+class PidocProblem:
+    """PIDOC's loss on one window, as a function of the flat parameter vector.
+
+    `t` are the sample times (any spacing, increasing), `x_data` the plant's charge there,
+    `x_initial` the position MSE_I pins the first point to.
+    """
+
+    def __init__(self, cfg: PidocConfig, t: np.ndarray, x_data: np.ndarray, x_initial: float):
+        t = np.asarray(t, dtype=float)
+        x_data = np.asarray(x_data, dtype=float)
+        if t.ndim != 1 or t.shape != x_data.shape or t.size < 2:
+            raise ValueError(f"t and x_data must be 1-D of one length >= 2 "
+                             f"(got {t.shape} and {x_data.shape})")
+        if not np.all(np.diff(t) > 0):
+            raise ValueError("sample times must be strictly increasing")
+        if not (np.all(np.isfinite(x_data)) and math.isfinite(x_initial)):
+            raise ValueError("x_data and x_initial must be finite")
+        self.cfg = cfg
+        self.t = t
+        self.net = TrajectoryNet(cfg.layers, cfg.neurons, t[0], t[-1], cfg.dtype)
+        dtype = self.net.dtype
+        times = torch.from_numpy(t)
+        self._streams = self.net.input_streams(times)
+        self._x_data = torch.from_numpy(x_data).to(dtype)
+        x_desired, _, x_ddot_desired = desired_trajectory(times, cfg.amplitude)
+        self._desired = (x_desired.to(dtype), x_ddot_desired.to(dtype))
+        self._x_initial = float(x_initial)
+
+    def terms(self, theta: torch.Tensor) -> LossTerms:
+        trajectory = self.net(theta, self._streams)
+        return loss_terms(trajectory, self._x_data, self._x_initial, self._desired,
+                          self.cfg.data_factor, self.cfg.reduction)
+
+    def loss_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """What L-BFGS-B calls: the loss and its gradient, in float64 numpy."""
+        params = torch.from_numpy(theta).to(self.net.dtype).requires_grad_(True)
+        loss = self.terms(params).total(self.cfg.lam)
+        (grad,) = torch.autograd.grad(loss, params)
+        return float(loss.detach()), grad.to(torch.float64).numpy()
+
+    def trajectory(self, theta: torch.Tensor) -> np.ndarray:
+        """(x, x', x'') at the window's samples, shape (3, N), float64."""
+        with torch.no_grad():
+            return self.net(theta.to(self.net.dtype), self._streams).to(torch.float64).numpy()
+
+
+def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
+          progress: Progress | None = None, cancel: threading.Event | None = None) -> TrainResult:
+    """Train from `theta0` (default: the seeded initialisation) until L-BFGS-B stops.
+
+    Raises TrainingDiverged if the loss stops being finite.
+    """
+    cfg = problem.cfg
+    if theta0 is None:
+        theta0 = problem.net.initial_parameters(cfg.seed)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    evaluations = 0
+
+    def objective(theta):
+        nonlocal evaluations
+        evaluations += 1
+        loss, grad = problem.loss_and_grad(theta)
+        if not (math.isfinite(loss) and np.all(np.isfinite(grad))):
+            raise TrainingDiverged(f"the loss became {loss} at evaluation {evaluations}")
+        return loss, grad
+
+    history: list[float] = []      # the loss at the initial weights, then after each iteration
+
+    def record(intermediate_result):
+        history.append(float(intermediate_result.fun))
+        if progress is not None:
+            progress(len(history) - 1, history[-1])
+        if cancel is not None and cancel.is_set():
+            raise StopIteration
+
+    # OpenBLAS threads inside L-BFGS-B spin against torch's on small machines
+    with threadpool_limits(limits=1, user_api="blas"):
+        start = time.perf_counter()
+        theta = theta0.to(torch.float64).numpy().copy()
+        loss, grad = objective(theta)
+        history.append(loss)
+        if cfg.adam_step:
+            theta = theta - _first_adam_step(grad)
+        result = scipy.optimize.minimize(
+            objective, theta, jac=True, method="L-BFGS-B", callback=record,
+            options={"maxiter": cfg.max_iter, "maxfun": cfg.max_fun, "maxcor": cfg.max_cor,
+                     "maxls": cfg.max_ls, "ftol": cfg.ftol, "gtol": cfg.gtol})
+        elapsed = time.perf_counter() - start
+    theta_final = torch.from_numpy(result.x).to(problem.net.dtype)
+    cancelled = cancel is not None and cancel.is_set()
+    with torch.no_grad():
+        final_terms = problem.terms(theta_final)
+    return TrainResult(theta=theta_final, iterations=int(result.nit), evaluations=evaluations,
+                       stop_reason="cancelled" if cancelled else str(result.message),
+                       train_time_s=elapsed, loss_history=np.asarray(history),
+                       loss_terms=final_terms.as_floats(), cancelled=cancelled)
+
+
+def _first_adam_step(grad: np.ndarray) -> np.ndarray:
+    """Adam's first update in closed form: its bias corrections make it lr g / (|g| + eps)."""
+    return ADAM_LEARNING_RATE * grad / (np.abs(grad) + ADAM_EPSILON)

@@ -1,0 +1,100 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from pidoc_ros.network import TrajectoryNet
+
+
+def autograd_derivatives(net, theta, t):
+    """The textbook route: the plain MLP and nested reverse-mode autograd in t."""
+    t = t.clone().requires_grad_(True)
+    h = (2.0 * (t - net.t_min) / (net.t_max - net.t_min) - 1.0)[:, None]
+    params = net.unflatten(theta)
+    for index, (weight, bias) in enumerate(params):
+        h = h @ weight.T + bias
+        if index < len(params) - 1:
+            h = torch.tanh(h)
+    x = h[:, 0]
+    (x_dot,) = torch.autograd.grad(x.sum(), t, create_graph=True)
+    (x_ddot,) = torch.autograd.grad(x_dot.sum(), t, create_graph=True)
+    return torch.stack([x, x_dot, x_ddot])
+
+
+def perturbed_net(layers, neurons, seed=0):
+    net = TrajectoryNet(layers, neurons, 0.0, 30.0, "float64")
+    generator = torch.Generator().manual_seed(seed)
+    theta = net.initial_parameters(seed) + 0.3 * torch.randn(net.size, generator=generator,
+                                                             dtype=torch.float64)
+    return net, theta
+
+
+@pytest.mark.parametrize("layers, neurons", [(1, 7), (3, 5), (6, 30)])
+def test_derivatives_match_nested_autograd(layers, neurons):
+    net, theta = perturbed_net(layers, neurons)
+    t = torch.linspace(0.0, 30.0, 301, dtype=torch.float64)
+    ours = net(theta, net.input_streams(t))
+    reference = autograd_derivatives(net, theta, t)
+    assert torch.max(torch.abs(ours - reference)) < 1e-10
+
+
+@pytest.mark.parametrize("layers", [1, 2, 4])
+def test_parameter_gradient_passes_gradcheck(layers):
+    net, theta = perturbed_net(layers, 4, seed=layers)
+    streams = net.input_streams(torch.linspace(0.0, 30.0, 9, dtype=torch.float64))
+    theta.requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p: net(p, streams), (theta,))
+
+
+def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three():
+    net, theta = perturbed_net(6, 30)
+    t = torch.linspace(0.0, 30.0, 200, dtype=torch.float64)
+    weights = torch.randn(3, 200, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+
+    def grad(fn):
+        params = theta.clone().requires_grad_(True)
+        (g,) = torch.autograd.grad((weights * fn(params) ** 2).sum(), params)
+        return g
+
+    ours = grad(lambda p: net(p, net.input_streams(t)))
+    reference = grad(lambda p: autograd_derivatives(net, p, t))
+    assert torch.max(torch.abs(ours - reference)) < 1e-10 * max(1.0, ours.abs().max().item())
+
+
+def test_float32_network_agrees_with_float64():
+    net32 = TrajectoryNet(6, 30, 0.0, 30.0, "float32")
+    net64 = TrajectoryNet(6, 30, 0.0, 30.0, "float64")
+    t = torch.linspace(0.0, 30.0, 3000, dtype=torch.float64)
+    out32 = net32(net32.initial_parameters(0), net32.input_streams(t))
+    out64 = net64(net64.initial_parameters(0), net64.input_streams(t))
+    assert out32.dtype == torch.float32
+    assert torch.max(torch.abs(out32.double() - out64)) < 1e-4
+
+
+def test_initialisation_is_seeded_truncated_xavier_with_zero_biases():
+    net = TrajectoryNet(6, 30, 0.0, 30.0, "float64")
+    theta = net.initial_parameters(0)
+    assert net.size == theta.numel() == 60 + 5 * 930 + 31
+    torch.testing.assert_close(theta, net.initial_parameters(0), rtol=0, atol=0)
+    assert not torch.equal(theta, net.initial_parameters(1))
+    for weight, bias in net.unflatten(theta):
+        std = math.sqrt(2.0 / sum(weight.shape))
+        assert torch.all(bias == 0)
+        assert torch.all(weight.abs() <= 2 * std)
+        if weight.numel() == 900:
+            # a normal truncated at 2 sigma has a deviation of 0.88 sigma
+            assert weight.std().item() == pytest.approx(0.88 * std, rel=0.1)
+
+
+def test_time_span_must_be_increasing():
+    with pytest.raises(ValueError, match="t_max > t_min"):
+        TrajectoryNet(1, 3, 1.0, 1.0)
+
+
+def test_input_is_scaled_to_minus_one_one():
+    net = TrajectoryNet(1, 3, 10.0, 40.0, "float64")
+    streams = net.input_streams(torch.tensor([10.0, 25.0, 40.0], dtype=torch.float64))
+    np.testing.assert_allclose(streams[0, :, 0].numpy(), [-1.0, 0.0, 1.0])
+    np.testing.assert_allclose(streams[1, :, 0].numpy(), [2.0 / 30.0] * 3)
+    np.testing.assert_allclose(streams[2, :, 0].numpy(), [0.0] * 3)
