@@ -1,0 +1,186 @@
+#!/usr/bin/env python3
+"""Our PIDOC trainer against the textbook PyTorch peer, side by side in one run.
+
+Two measurements, each alternating the two implementations so that machine noise falls on
+both alike:
+  1. one loss+gradient evaluation as L-BFGS-B sees it (flat float64 vector in, loss and
+     gradient out), on the benchmark at the seeded initial weights, in this process;
+  2. whole training runs on the benchmark, each in a fresh process, with their figures.
+
+    scripts/benchmark.py --peer ../shared/peers/textbook_pidoc.py --end-to-end 3
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_PEER = ROOT.parent / "shared" / "peers" / "textbook_pidoc.py"
+
+
+def load_peer(path: Path):
+    spec = importlib.util.spec_from_file_location("textbook_pidoc", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def peer_evaluation(peer):
+    """The peer's L-BFGS-B objective (its `fun`), on the benchmark at its initial weights."""
+    torch.manual_seed(0)
+    t_np, x_np, _ = peer.vdp_data(1.0, 1.0, 0.0)
+    t = torch.tensor(t_np[:, None], dtype=torch.float32, requires_grad=True)
+    x_train = torch.tensor(x_np[:, None], dtype=torch.float32)
+    model = peer.make_mlp([1] + [30] * 6 + [1], t_np.min(), t_np.max())
+    params = list(model.parameters())
+    settings = types.SimpleNamespace(Lam=2.0, x0=1.0, lam=1.0, data_scale="auto")
+    theta = torch.nn.utils.parameters_to_vector(params).detach().double().numpy()
+
+    def evaluate():
+        torch.nn.utils.vector_to_parameters(torch.from_numpy(theta).float(), params)
+        loss = peer.total_loss(peer.loss_terms(model, t, x_train, settings, "sum"), 1.0)
+        grads = torch.autograd.grad(loss, params)
+        return float(loss.item()), torch.cat([g.reshape(-1) for g in grads]).double().numpy()
+    return evaluate
+
+
+def our_evaluation():
+    from pidoc_ros.config import PidocConfig
+    from pidoc_ros.training import PidocProblem
+    from sim_node.vdp import simulate
+
+    cfg = PidocConfig()
+    t, x, _ = simulate(cfg.mu, cfg.x0, cfg.v0)
+    problem = PidocProblem(cfg, t, x, x_initial=cfg.x0)
+    theta = problem.net.initial_parameters(cfg.seed).double().numpy()
+    return lambda: problem.loss_and_grad(theta)
+
+
+def time_evaluations(contenders: dict, rounds: int, per_round: int) -> dict[str, list[float]]:
+    times = {name: [] for name in contenders}
+    for fn in contenders.values():
+        for _ in range(5):
+            fn()
+    for round_index in range(rounds):
+        order = list(contenders.items())
+        for name, fn in order if round_index % 2 == 0 else reversed(order):
+            for _ in range(per_round):
+                start = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - start)
+    return times
+
+
+def training_run(command: list[str], json_path: Path) -> dict:
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    result = json.loads(json_path.read_text())
+    if "metrics" in result:                       # ours: DESIGN.md's result format
+        figures = (result["final_loss"], result["metrics"]["radius_mean"],
+                   result["metrics"]["rmse_x"], result["evaluations"], result["train_time_s"])
+    else:                                         # the peer's own format
+        figures = (result["final"]["loss"], result["quality"]["mean_radius_last_2_3"],
+                   result["quality"]["rmse_vs_desired"], result["function_evaluations"],
+                   result["wall_s"])
+    return dict(zip(("wall_s", "final_loss", "radius_mean", "rmse_x", "evaluations", "train_s"),
+                    (wall, *figures)))
+
+
+def end_to_end(peer_path: Path, runs: int, threads: int) -> dict[str, list[dict]]:
+    results = {"ours": [], "peer": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        ours_json, peer_json = Path(tmp, "ours.json"), Path(tmp, "peer.json")
+        commands = {
+            "ours": [sys.executable, "-m", "pidoc_ros.train_cli", "--quiet", "--threads",
+                     str(threads), "--json", str(ours_json)],
+            "peer": [sys.executable, str(peer_path), "--threads", str(threads), "--bench-evals",
+                     "0", "--json", str(peer_json)],
+        }
+        paths = {"ours": ours_json, "peer": peer_json}
+        for index in range(runs):
+            for name in ("ours", "peer") if index % 2 == 0 else ("peer", "ours"):
+                results[name].append(training_run(commands[name], paths[name]))
+                print(f"  {name} run {index + 1}: " + ", ".join(
+                    f"{k} {v:.4g}" for k, v in results[name][-1].items()), flush=True)
+    return results
+
+
+def plot(path: Path, evaluation: dict, runs: dict) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    left, right = fig.subplots(1, 2)
+    names = list(evaluation)
+    left.bar(names, [1e3 * evaluation[n] for n in names], color=["tab:red", "tab:gray"])
+    left.set(ylabel="ms per loss+gradient evaluation", title="one evaluation (median)")
+    if runs["ours"]:
+        for offset, key in ((-0.2, "wall_s"), (0.2, "train_s")):
+            right.bar(np.arange(2) + offset, [statistics.median(r[key] for r in runs[n])
+                                               for n in ("ours", "peer")], width=0.4, label=key)
+        right.set_xticks(range(2), ["ours", "peer"])
+        right.set(ylabel="seconds (median)", title="benchmark training run")
+        right.legend()
+    fig.suptitle("PIDOC benchmark (Lam=2, mu=1, I=(1,0), lam=1, 6x30), this machine")
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--peer", type=Path, default=DEFAULT_PEER, help="the peer's script")
+    parser.add_argument("--threads", type=int, default=os.cpu_count(), help="torch threads, both")
+    parser.add_argument("--rounds", type=int, default=6, help="alternations of the evaluation timing")
+    parser.add_argument("--evals", type=int, default=20, help="evaluations per round")
+    parser.add_argument("--end-to-end", type=int, default=1, metavar="N",
+                        help="whole training runs of each (0: none)")
+    parser.add_argument("--plot", type=Path, help="bar chart of the figures")
+    parser.add_argument("--json", type=Path, help="write all figures here")
+    args = parser.parse_args(argv)
+    if not args.peer.is_file():
+        parser.error(f"no peer script at {args.peer} (give its path with --peer)")
+
+    torch.set_num_threads(args.threads)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    print(f"loss+gradient evaluation, benchmark 6x30 on 3000 points, {args.threads} threads, "
+          f"{args.rounds} x {args.evals} each, alternating:")
+    times = time_evaluations({"ours": our_evaluation(), "peer": peer_evaluation(load_peer(args.peer))},
+                             args.rounds, args.evals)
+    medians = {name: statistics.median(values) for name, values in times.items()}
+    for name, value in medians.items():
+        print(f"  {name:5s} {1e3 * value:7.2f} ms (min {1e3 * min(times[name]):.2f} ms)")
+    ratio = medians["peer"] / medians["ours"]
+    print(f"  ratio peer / ours: {ratio:.2f}x")
+
+    runs = {"ours": [], "peer": []}
+    if args.end_to_end:
+        print(f"whole benchmark training runs, {args.end_to_end} each, alternating:")
+        runs = end_to_end(args.peer, args.end_to_end, args.threads)
+        for name in ("ours", "peer"):
+            keys = runs[name][0].keys()
+            print(f"  {name:5s} median " + ", ".join(
+                f"{k} {statistics.median(r[k] for r in runs[name]):.4g}" for k in keys))
+    if args.plot:
+        plot(args.plot, medians, runs)
+        print(f"figure: {args.plot}")
+    if args.json:
+        args.json.write_text(json.dumps({"evaluation_s": medians, "ratio": ratio, "runs": runs},
+                                        indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

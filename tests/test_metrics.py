@@ -1,0 +1,58 @@
+import math
+
+import numpy as np
+import pytest
+
+from pidoc_ros.metrics import paper_error_as_published, period, phase_lag, trajectory_metrics
+
+T = np.linspace(0.0, 10 * math.pi, 3000)     # whole periods: RMS values in closed form
+
+
+@pytest.mark.parametrize("shift", [-2.0, -0.4, 0.0, 0.3, 1.2, 3.0])
+def test_shifted_desired_gives_its_shift_as_phase_lag(shift):
+    amplitude = 2.0
+    x = amplitude * np.sin(T - shift)
+    metrics = trajectory_metrics(T, x, amplitude * np.cos(T - shift), -x, amplitude)
+    assert metrics["phase_lag_s"] == pytest.approx(shift, abs=1e-9)
+    assert metrics["amplitude"] == pytest.approx(amplitude, abs=1e-3)
+    assert metrics["radius_mean"] == pytest.approx(amplitude, abs=1e-12)
+    assert metrics["period_s"] == pytest.approx(2 * math.pi, abs=1e-4)
+    # |Lam sin(t - s) - Lam sin t| = 2 Lam |sin(s/2)| |cos(t - s/2)|: RMS 2 Lam |sin(s/2)| / sqrt 2
+    expected_rmse = math.sqrt(2.0) * amplitude * abs(math.sin(shift / 2))
+    assert metrics["rmse_x"] == pytest.approx(expected_rmse, rel=1e-3, abs=1e-12)
+    assert metrics["rmse_xdot"] == pytest.approx(expected_rmse, rel=1e-3, abs=1e-12)
+    assert metrics["rmse_xddot"] == pytest.approx(expected_rmse, rel=1e-3, abs=1e-12)
+
+
+def test_phase_lag_is_independent_of_amplitude_and_spacing():
+    t = np.sort(np.random.default_rng(0).uniform(3.0, 20.0, 700))
+    assert phase_lag(t, 0.1 * np.sin(t - 0.7)) == pytest.approx(0.7, abs=1e-9)
+
+
+def test_period_of_a_slower_oscillation():
+    assert period(T, np.sin(2 * math.pi * T / 6.6)) == pytest.approx(6.6, abs=1e-3)
+    assert math.isnan(period(T[:100], np.sin(T[:100])))
+
+
+def test_zero_trajectory_scores():
+    amplitude = 2.0
+    zero = np.zeros_like(T)
+    metrics = trajectory_metrics(T, zero, zero, None, amplitude)
+    assert metrics["abs_mean_rel_error"] == pytest.approx(1.0)
+    assert metrics["rmse_x"] == pytest.approx(amplitude / math.sqrt(2), rel=1e-3)
+    assert math.isnan(metrics["rmse_xddot"]) and math.isnan(metrics["period_s"])
+    assert metrics["amplitude"] == 0.0 and metrics["radius_mean"] == 0.0
+    # the paper's printed figure, as PAPER.md says: x = 0 scores 2.13e-4
+    assert metrics["paper_error_as_published"] == pytest.approx(2.13e-4, abs=0.01e-4)
+
+
+def test_paper_error_as_published_closed_form():
+    x_reference = np.full(4, 2.0)
+    assert paper_error_as_published(np.array([1.0, 3.0, 2.0, 2.0]), x_reference, 2.0) == \
+        pytest.approx((2.0 / 4) / 2.0 / 4)
+
+
+def test_relative_error_skips_the_zeros_of_the_desired_trajectory():
+    x = 2.0 * np.sin(T) * 1.1
+    metrics = trajectory_metrics(T, x, 2.2 * np.cos(T), -x, 2.0)
+    assert metrics["abs_mean_rel_error"] == pytest.approx(0.1, rel=1e-9)

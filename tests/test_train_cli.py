@@ -1,0 +1,61 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from pidoc_ros.train_cli import main
+
+SMALL = ["--layers", "1", "--neurons", "6", "--max-iter", "25", "--quiet"]
+
+
+def test_cli_end_to_end_writes_json_arrays_and_plot(tmp_path, capsys):
+    json_path, npz_path, png_path = tmp_path / "r.json", tmp_path / "r.npz", tmp_path / "r.png"
+    assert main(SMALL + ["--amplitude", "3", "--json", str(json_path), "--save", str(npz_path),
+                         "--plot", str(png_path)]) == 0
+    result = json.loads(json_path.read_text())
+    assert set(result) == {"config", "iterations", "evaluations", "stop_reason", "train_time_s",
+                           "mean_loss", "final_loss", "loss_terms", "metrics"}
+    assert result["config"]["amplitude"] == 3.0 and result["config"]["layers"] == 1
+    assert result["iterations"] == 25
+    assert set(result["loss_terms"]) == {"nn", "ic", "desired"}
+    assert set(result["metrics"]) == {
+        "abs_mean_rel_error", "paper_error_as_published", "rmse_x", "rmse_xdot", "rmse_xddot",
+        "amplitude", "radius_mean", "period_s", "phase_lag_s"}
+    arrays = np.load(npz_path)
+    for name in ("t", "x_data", "x", "x_dot", "x_ddot", "x_desired", "loss_history"):
+        assert name in arrays
+    assert arrays["x"].shape == (3000,) and arrays["loss_history"].shape == (26,)
+    np.testing.assert_allclose(arrays["x_desired"], 3.0 * np.sin(arrays["t"]))
+    assert png_path.read_bytes()[:4] == b"\x89PNG"
+    assert "stopped after 25 iterations" in capsys.readouterr().out
+
+
+def test_lam_inf_flag_and_no_adam_step(tmp_path):
+    json_path = tmp_path / "r.json"
+    assert main(SMALL + ["--lam", "inf", "--no-adam-step", "--json", str(json_path)]) == 0
+    result = json.loads(json_path.read_text())
+    assert result["config"]["lam"] == float("inf") and result["config"]["adam_step"] is False
+    assert result["final_loss"] == result["loss_terms"]["desired"]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "pidoc_ros.train_cli", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_bad_values_get_one_clear_line():
+    for args, expected in [(["--layers", "0"], "layers must be an integer >= 1 (got 0)"),
+                           (["--reduction", "max"], "invalid choice: 'max'"),
+                           (["--mu", "abc"], "invalid float value: 'abc'"),
+                           (["--no-such-flag"], "unrecognized arguments")]:
+        done = run_cli(*args)
+        assert done.returncode == 2
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0] and "Traceback" not in done.stderr
+
+
+def test_progress_lines_go_to_stderr():
+    done = run_cli("--layers", "1", "--neurons", "6", "--max-iter", "5")
+    assert done.returncode == 0
+    assert "iteration" in done.stderr and "loss" in done.stderr

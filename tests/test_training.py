@@ -1,0 +1,107 @@
+import threading
+
+import numpy as np
+import pytest
+import torch
+
+from pidoc_ros.config import PidocConfig
+from pidoc_ros.training import PidocProblem, TrainingDiverged, train
+from sim_node.vdp import simulate
+
+SMALL = dict(layers=2, neurons=8)
+
+
+def small_problem(**changes):
+    cfg = PidocConfig(**{**SMALL, **changes})
+    t, x, _ = simulate(cfg.mu, cfg.x0, cfg.v0, np.linspace(0.0, 10.0, 300))
+    return PidocProblem(cfg, t, x, x_initial=cfg.x0)
+
+
+def test_training_lowers_the_loss_and_stops_by_itself():
+    result = train(small_problem())
+    assert result.stop_reason.startswith("CONVERGENCE")
+    assert not result.cancelled
+    assert result.iterations < 200_000 and result.evaluations >= result.iterations
+    assert len(result.loss_history) == result.iterations + 1
+    assert result.final_loss < 0.05 * result.loss_history[0]
+    assert result.final_loss == pytest.approx(sum(result.loss_terms.values()), rel=1e-5)
+    assert result.mean_loss == pytest.approx(np.mean(result.loss_history))
+    assert result.train_time_s > 0
+
+
+def test_iteration_cap_and_progress_callback():
+    seen = []
+    result = train(small_problem(max_iter=7), progress=lambda i, loss: seen.append((i, loss)))
+    assert result.iterations == 7
+    assert [i for i, _ in seen] == list(range(1, 8))
+    assert [loss for _, loss in seen] == list(result.loss_history[1:])
+    assert "ITERATIONS REACHED LIMIT" in result.stop_reason
+
+
+def test_seeded_runs_repeat_exactly():
+    first = train(small_problem(max_iter=60, seed=3))
+    second = train(small_problem(max_iter=60, seed=3))
+    np.testing.assert_array_equal(first.loss_history, second.loss_history)
+    assert torch.equal(first.theta, second.theta)
+    other = train(small_problem(max_iter=60, seed=4))
+    assert other.loss_history[0] != first.loss_history[0]
+
+
+def test_cancel_from_another_thread_stops_between_iterations():
+    cancel = threading.Event()
+    started = threading.Event()
+
+    def progress(iteration, _loss):
+        if iteration == 5:
+            started.set()
+
+    outcome = {}
+    worker = threading.Thread(
+        target=lambda: outcome.setdefault("result", train(small_problem(), progress=progress,
+                                                          cancel=cancel)))
+    worker.start()
+    assert started.wait(30)
+    cancel.set()
+    worker.join(30)
+    result = outcome["result"]
+    assert result.cancelled and result.stop_reason == "cancelled"
+    assert 5 <= result.iterations < 200
+    assert len(result.loss_history) == result.iterations + 1
+
+
+def test_warm_start_begins_where_the_previous_run_ended():
+    problem = small_problem(max_iter=40)
+    first = train(problem)
+    second = train(problem, theta0=first.theta)
+    assert second.loss_history[0] == pytest.approx(first.final_loss, rel=1e-6)
+
+
+def test_adam_step_can_be_switched_off():
+    with_adam = train(small_problem(max_iter=1))
+    without = train(small_problem(max_iter=1, adam_step=False))
+    assert with_adam.loss_history[0] == without.loss_history[0]
+    assert with_adam.loss_history[1] != without.loss_history[1]
+
+
+def test_divergence_is_reported_not_returned():
+    cfg = PidocConfig(**SMALL)
+    t = np.linspace(0.0, 1.0, 50)
+    problem = PidocProblem(cfg, t, np.full_like(t, 1e30), x_initial=0.0)
+    with pytest.raises(TrainingDiverged, match="loss became inf"):
+        train(problem)
+
+
+@pytest.mark.parametrize("t, x, message", [
+    (np.array([0.0, 1.0]), np.array([1.0]), "one length"),
+    (np.array([0.0, 1.0, 1.0]), np.array([1.0, 2.0, 3.0]), "strictly increasing"),
+    (np.array([0.0, 1.0]), np.array([1.0, np.nan]), "finite"),
+])
+def test_bad_windows_are_refused(t, x, message):
+    with pytest.raises(ValueError, match=message):
+        PidocProblem(PidocConfig(**SMALL), t, x, x_initial=1.0)
+
+
+def test_float64_training_runs():
+    result = train(small_problem(dtype="float64", max_iter=30))
+    assert result.theta.dtype == torch.float64
+    assert result.final_loss < result.loss_history[0]
