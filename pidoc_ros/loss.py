@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numpy as np
 import torch
 
 
@@ -30,12 +29,6 @@ class LossTerms(NamedTuple):
 
     def as_floats(self) -> dict[str, float]:
         return {name: float(value) for name, value in self._asdict().items()}
-
-
-def desired_trajectory(t, amplitude: float):
-    """x_D = Lam sin t with its two derivatives, for numpy arrays or tensors."""
-    sin, cos = (torch.sin, torch.cos) if isinstance(t, torch.Tensor) else (np.sin, np.cos)
-    return amplitude * sin(t), amplitude * cos(t), -amplitude * sin(t)
 
 
 def loss_terms(trajectory: torch.Tensor, x_data: torch.Tensor, x_initial: float,

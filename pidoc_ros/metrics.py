@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .loss import desired_trajectory
+from .desired import desired_trajectory
 
 REL_ERROR_GUARD = 1e-3      # |x_D| below this fraction of Lam is left out of |E|
 

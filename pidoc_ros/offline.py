@@ -14,7 +14,7 @@ import numpy as np
 from sim_node.vdp import add_relative_noise, simulate
 
 from .config import PidocConfig
-from .loss import desired_trajectory
+from .desired import desired_trajectory
 from .metrics import trajectory_metrics
 from .training import PidocProblem, Progress, TrainResult, train
 

@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .loss import desired_trajectory
+from .desired import desired_trajectory
 
 
 def plot_trajectory(path, t, trajectory, x_free, v_free, amplitude: float,

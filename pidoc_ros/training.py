@@ -18,7 +18,8 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from .config import PidocConfig
-from .loss import LossTerms, desired_trajectory, loss_terms
+from .desired import desired_trajectory
+from .loss import LossTerms, loss_terms
 from .network import TrajectoryNet
 
 ADAM_LEARNING_RATE = 1e-3

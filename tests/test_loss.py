@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from pidoc_ros.config import PidocConfig
-from pidoc_ros.loss import LossTerms, desired_trajectory, loss_terms
+from pidoc_ros.desired import desired_trajectory
+from pidoc_ros.loss import LossTerms, loss_terms
 from pidoc_ros.network import TrajectoryNet
 from pidoc_ros.training import PidocProblem
 

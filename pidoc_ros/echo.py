@@ -1,0 +1,146 @@
+"""`pidoc-echo TOPIC`: print a topic's messages as YAML, the way `ros2 topic echo` does.
+
+For machines without the ROS 2 command line. It finds the topic's type from the graph and
+matches the publishers' QoS (so latched topics such as /pidoc/control replay their latest
+message), cuts arrays at 128 elements unless --full-length, and separates messages by ---.
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import importlib
+import signal
+import sys
+import time
+
+import numpy as np
+import rclpy
+import yaml
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+TRUNCATE = 128
+
+
+def message_to_dict(msg, truncate: int | None = TRUNCATE):
+    """Fields in declaration order; long arrays cut with a trailing '...' as ros2 does."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: message_to_dict(getattr(msg, name), truncate)
+                for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple, array.array, np.ndarray)):
+        items = list(msg)
+        cut = truncate is not None and len(items) > truncate
+        values = [message_to_dict(item, truncate) for item in items[:truncate if cut else None]]
+        return values + ["..."] if cut else values
+    if isinstance(msg, np.generic):
+        return msg.item()
+    if isinstance(msg, bytes):
+        return list(msg)
+    return msg
+
+
+def to_yaml(value) -> str:
+    return yaml.safe_dump(value, default_flow_style=False, sort_keys=False, width=sys.maxsize,
+                          allow_unicode=True)
+
+
+def select_field(value, path: str | None):
+    for name in path.split(".") if path else []:
+        if not isinstance(value, dict) or name not in value:
+            raise KeyError(f"no field '{name}' in the message (fields: "
+                           f"{', '.join(value) if isinstance(value, dict) else 'none'})")
+        value = value[name]
+    return value
+
+
+def message_class(type_name: str):
+    """'trajectory_msgs/msg/JointTrajectory' -> the class."""
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+def matching_qos(node: Node, topic: str) -> QoSProfile:
+    """As ros2 topic echo: reliable and transient local only when every publisher offers it."""
+    publishers = node.get_publishers_info_by_topic(topic)
+    reliable = publishers and all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                                  for p in publishers)
+    latched = publishers and all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                                 for p in publishers)
+    return QoSProfile(
+        depth=10,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def wait_for_type(node: Node, executor, topic: str, timeout: float, stop) -> str | None:
+    deadline = time.monotonic() + timeout if timeout > 0 else float("inf")
+    while not stop() and time.monotonic() < deadline:
+        types = dict(node.get_topic_names_and_types())
+        if topic in types and node.get_publishers_info_by_topic(topic):
+            return types[topic][0]
+        executor.spin_once(timeout_sec=0.1)
+    return None
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="pidoc-echo", description=__doc__.splitlines()[0])
+    parser.add_argument("topic")
+    parser.add_argument("--once", action="store_true", help="print one message and exit")
+    parser.add_argument("--field", help="print only this field (dots for nested: header.stamp)")
+    parser.add_argument("--full-length", action="store_true", help="do not cut arrays at 128")
+    parser.add_argument("--timeout", type=float, default=0.0,
+                        help="give up after this many seconds without the topic or a message "
+                             "(0: wait for ever)")
+    args = parser.parse_args(argv)
+    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
+
+    stopping = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("pidoc_echo", start_parameter_services=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    code = 0
+    try:
+        type_name = wait_for_type(node, executor, topic, args.timeout, lambda: stopping)
+        if type_name is None:
+            if not stopping:
+                print(f"pidoc-echo: no publisher of {topic} within {args.timeout} s",
+                      file=sys.stderr)
+                code = 1
+            return code
+        received = []
+
+        def on_message(msg):
+            value = select_field(message_to_dict(msg, None if args.full_length else TRUNCATE),
+                                 args.field)
+            sys.stdout.write(to_yaml(value) + "---\n")
+            sys.stdout.flush()
+            received.append(time.monotonic())
+
+        node.create_subscription(message_class(type_name), topic, on_message,
+                                 matching_qos(node, topic))
+        started = time.monotonic()
+        while not stopping and not (args.once and received):
+            executor.spin_once(timeout_sec=0.1)
+            last = received[-1] if received else started
+            if args.timeout > 0 and time.monotonic() - last > args.timeout:
+                print(f"pidoc-echo: no message on {topic} for {args.timeout} s", file=sys.stderr)
+                code = 1
+                break
+    except KeyError as error:
+        print(f"pidoc-echo: {error.args[0]}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException, BrokenPipeError):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""`pidoc_monitor`: how well each controlled trajectory follows the desired one.
+
+For every /pidoc/control it computes DESIGN.md's metrics against /pidoc/desired, and the
+same for the free plant's /vdp/charge samples over that window, and publishes them on
+/diagnostics. With `output_dir` set it also writes one JSON and one PNG per window, from a
+writer thread (matplotlib never runs inside an executor callback).
+"""
+from __future__ import annotations
+
+import bisect
+import json
+import math
+import queue
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from .messages import seconds, trajectory_arrays
+from .metrics import trajectory_metrics
+from .ros_common import (DIAGNOSTICS_QOS, EXIT_FAILED, EXIT_OK, LATCHED_QOS, SAMPLE_QOS,
+                         ParamSpec, declare_parameters, diagnostic_array, diagnostic_status,
+                         parameter_values, run_node)
+
+PLANT_HISTORY = 200_000          # samples of /vdp/charge kept for comparison
+
+
+def _ordered(values):
+    return None if values["rmse_warn"] <= values["rmse_error"] else \
+        f"rmse_warn must be <= rmse_error (got {values['rmse_warn']} > {values['rmse_error']})"
+
+
+PARAMETERS = [
+    ParamSpec("rmse_warn", 0.25, "rmse_x / Lam above which a comparison is WARN", lower=0.0),
+    ParamSpec("rmse_error", 1.0, "rmse_x / Lam above which a comparison is ERROR", lower=0.0),
+    ParamSpec("output_dir", "", "write window_NNNN.json and .png here; empty = nothing written",
+              read_only=True),
+]
+
+
+class PidocMonitor(Node):
+    def __init__(self, **kwargs):
+        super().__init__("pidoc_monitor", **kwargs)
+        declare_parameters(self, PARAMETERS, check_all=_ordered)
+        self._plant_t: list[float] = []
+        self._plant: list[tuple[float, float]] = []
+        self._desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._pending_control: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.reports = 0
+        self._pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, "/vdp/charge", self._on_sample, SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, "/pidoc/control", self._on_control, LATCHED_QOS)
+        self.create_subscription(JointTrajectory, "/pidoc/desired", self._on_desired, LATCHED_QOS)
+        output_dir = self.get_parameter("output_dir").value
+        self._writer = _ReportWriter(Path(output_dir)) if output_dir else None
+
+    def _on_sample(self, msg: JointState) -> None:
+        t = seconds(msg.header.stamp)
+        if len(msg.position) == 0 or len(msg.velocity) == 0 or \
+                not math.isfinite(msg.position[0]):
+            return
+        if self._plant_t and t <= self._plant_t[-1]:      # the simulator restarted
+            self._plant_t.clear()
+            self._plant.clear()
+        self._plant_t.append(t)
+        self._plant.append((msg.position[0], msg.velocity[0]))
+        if len(self._plant_t) > PLANT_HISTORY:
+            del self._plant_t[:PLANT_HISTORY // 10], self._plant[:PLANT_HISTORY // 10]
+
+    def _on_desired(self, msg: JointTrajectory) -> None:
+        self._desired[seconds(msg.header.stamp)] = trajectory_arrays(msg)
+        self._match()
+
+    def _on_control(self, msg: JointTrajectory) -> None:
+        if not msg.points:
+            self.get_logger().warn("ignoring an empty /pidoc/control trajectory")
+            return
+        self._pending_control[seconds(msg.header.stamp)] = trajectory_arrays(msg)
+        self._match()
+
+    def _match(self) -> None:
+        """Report each control trajectory once its desired one (same stamp) has come."""
+        for start in sorted(set(self._pending_control) & set(self._desired)):
+            t, control = self._pending_control.pop(start)
+            _, desired = self._desired.pop(start)
+            self._report(start, t, control, desired)
+        for stale in sorted(self._desired)[:-4]:
+            del self._desired[stale]
+
+    def _report(self, start: float, t, control, desired) -> None:
+        # x_D = Lam sin t, x_D' = Lam cos t: Lam exactly, at every point
+        amplitude = float(np.median(np.hypot(desired[0], desired[1])))
+        values = parameter_values(self, PARAMETERS)
+        control_metrics = trajectory_metrics(t, *control, amplitude)
+        lo = bisect.bisect_left(self._plant_t, t[0] - 1e-9)
+        hi = bisect.bisect_right(self._plant_t, t[-1] + 1e-9)
+        plant_t = np.array(self._plant_t[lo:hi])
+        plant = np.array(self._plant[lo:hi]).reshape(-1, 2).T
+        plant_metrics = trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude) \
+            if plant_t.size >= 2 else None
+        common = {"window_start_s": start, "window_end_s": float(t[-1]), "points": len(t),
+                  "amplitude_desired": amplitude}
+        statuses = [diagnostic_status("pidoc_monitor: control vs desired",
+                                      *self._grade(control_metrics, amplitude, values),
+                                      {**common, **control_metrics})]
+        if plant_metrics is not None:
+            statuses.append(diagnostic_status(
+                "pidoc_monitor: free plant vs desired",
+                *self._grade(plant_metrics, amplitude, values),
+                {**common, "points": int(plant_t.size), **plant_metrics}))
+        self._pub.publish(diagnostic_array(self, statuses))
+        self.reports += 1
+        self.get_logger().info(
+            f"window at t={start:.2f} s: control rmse_x {control_metrics['rmse_x']:.4g}, radius "
+            f"{control_metrics['radius_mean']:.4g}, period {control_metrics['period_s']:.4g} s, "
+            f"phase lag {control_metrics['phase_lag_s']:.3g} s"
+            + (f"; free plant rmse_x {plant_metrics['rmse_x']:.4g}" if plant_metrics else ""))
+        if self._writer is not None:
+            self._writer.submit(self.reports - 1, {
+                "window_start_s": start, "amplitude": amplitude, "control": control_metrics,
+                "free_plant": plant_metrics},
+                (t, control, plant_t, plant, amplitude))
+
+    @staticmethod
+    def _grade(metrics: dict, amplitude: float, values: dict) -> tuple[str, str]:
+        ratio = metrics["rmse_x"] / amplitude
+        level = "OK" if ratio <= values["rmse_warn"] else \
+            "WARN" if ratio <= values["rmse_error"] else "ERROR"
+        return level, f"rmse_x = {ratio:.3g} Lam"
+
+    def close(self) -> int:
+        return EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
+
+
+class _ReportWriter:
+    """Writes window reports from its own thread, each figure on its own Figure object."""
+
+    def __init__(self, directory: Path):
+        directory.mkdir(parents=True, exist_ok=True)
+        self._directory = directory
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="pidoc-monitor-writer",
+                                        daemon=True)
+        self._thread.start()
+
+    def submit(self, number: int, report: dict, arrays) -> None:
+        self._queue.put((number, report, arrays))
+
+    def close(self, timeout: float = 30.0) -> bool:
+        self._queue.put(None)
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        from .plotting import plot_trajectory
+
+        while (item := self._queue.get()) is not None:
+            number, report, (t, control, plant_t, plant, amplitude) = item
+            stem = self._directory / f"window_{number:04d}"
+            stem.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+            plot_trajectory(stem.with_suffix(".png"), t, control, plant[0], plant[1], amplitude,
+                            title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s")
+
+
+def main(args=None) -> int:
+    return run_node(PidocMonitor, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

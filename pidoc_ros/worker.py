@@ -1,0 +1,119 @@
+"""Training windows on a thread beside the ROS executor.
+
+The executor hands over windows and collects results through queues and never waits on
+training; the worker owns the network weights (for warm starts). When windows arrive faster
+than they train, the newest pending one wins and the others are counted as skipped.
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .config import PidocConfig
+from .training import PidocProblem, TrainResult, TrainingDiverged, train
+from .windowing import Window
+
+
+@dataclass
+class Job:
+    window: Window
+    cfg: PidocConfig
+    x_initial: float
+    warm_start: bool
+    full_at: float                   # time.monotonic() when the window filled
+
+
+@dataclass
+class Outcome:
+    job: Job
+    result: TrainResult | None
+    trajectory: np.ndarray | None    # (3, N): x, x', x''
+    error: str | None
+    started_at: float
+    finished_at: float
+
+
+class TrainingWorker:
+    """One run at a time; a window that comes while idle starts at once, and of those that
+    come while busy only the newest waits (the others are counted as skipped)."""
+
+    def __init__(self):
+        self.outcomes: queue.Queue[Outcome] = queue.Queue()
+        self._wakeup = threading.Condition()
+        self._current: Job | None = None
+        self._next: Job | None = None
+        self._cancel = threading.Event()
+        self._stopping = False
+        self._warm: tuple[tuple, torch.Tensor] | None = None
+        self.skipped = 0
+        self.progress: tuple[int, float] | None = None      # (iteration, loss) of the current run
+        self._thread = threading.Thread(target=self._run, name="pidoc-training", daemon=True)
+        self._thread.start()
+
+    @property
+    def training(self) -> Job | None:
+        return self._current
+
+    def submit(self, job: Job) -> None:
+        with self._wakeup:
+            if self._current is None:
+                self._current = job
+            else:
+                self.skipped += self._next is not None
+                self._next = job
+            self._wakeup.notify()
+
+    def cancel_current(self) -> bool:
+        """Stop the run in progress after its current iteration; True if there was one."""
+        with self._wakeup:
+            if self._current is None:
+                return False
+            self._cancel.set()
+            return True
+
+    def close(self, timeout: float = 10.0) -> bool:
+        """Cancel, stop and join; True if the thread ended in time."""
+        with self._wakeup:
+            self._stopping = True
+            self._cancel.set()
+            self._wakeup.notify()
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        while True:
+            with self._wakeup:
+                while self._current is None and not self._stopping:
+                    self._wakeup.wait()
+                if self._stopping:
+                    return
+                job = self._current
+                self._cancel.clear()
+                self.progress = None
+            outcome = self._train(job)
+            with self._wakeup:
+                self.outcomes.put(outcome)
+                self._current, self._next = self._next, None
+
+    def _train(self, job: Job) -> Outcome:
+        started = time.monotonic()
+        cfg, window = job.cfg, job.window
+        shape = (cfg.layers, cfg.neurons, cfg.dtype)
+        theta0 = self._warm[1] if job.warm_start and self._warm and self._warm[0] == shape else None
+        try:
+            problem = PidocProblem(cfg, window.t, window.x, job.x_initial)
+            result = train(problem, theta0=theta0, cancel=self._cancel,
+                           progress=lambda i, loss: setattr(self, "progress", (i, loss)))
+        except (TrainingDiverged, ValueError, RuntimeError) as error:
+            return Outcome(job, None, None, f"{type(error).__name__}: {error}", started,
+                           time.monotonic())
+        if result.cancelled:
+            return Outcome(job, result, None, "cancelled", started, time.monotonic())
+        self._warm = (shape, result.theta)
+        return Outcome(job, result, problem.trajectory(result.theta), None, started,
+                       time.monotonic())

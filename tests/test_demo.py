@@ -1,0 +1,31 @@
+"""The demo end to end, on a small configuration, as a user runs it."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_demo_runs_the_three_nodes_and_reports(tmp_path):
+    domain = str((int(os.environ["ROS_DOMAIN_ID"]) + 1) % 100)
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "demo.py"), "--windows", "2", "--layers", "1",
+         "--neurons", "8", "--window", "500", "--hop", "500", "--max-iter", "60",
+         "--real-time-factor", "20", "--output-dir", str(tmp_path), "--domain-id", domain,
+         "--timeout", "90"],
+        capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "| window start (s) |" in done.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["outcome"] == "done"
+    assert summary["exit_codes"] == {"pidoc_monitor": 0, "pidoc": 0, "vdp_sim": 0}
+    assert len(summary["windows"]) == 2
+    assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == 1000
+    for window in summary["windows"]:
+        assert window["iterations"] <= 60 and window["control_rmse_x"] >= 0
+    assert (tmp_path / "window_0000.png").exists() and (tmp_path / "window_0001.json").exists()
+    for name in ("vdp_sim", "pidoc", "pidoc_monitor"):
+        log = (tmp_path / "logs" / f"{name}.log").read_text()
+        assert "Traceback" not in log

@@ -1,0 +1,136 @@
+"""Bad input, diverging runs, refused parameters and signals: counted, reported, never fatal."""
+import math
+import signal
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from pidoc_ros.messages import seconds, to_time
+from pidoc_ros.ros_common import DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
+from rosgraph import Listener, start_node, statuses, stop
+
+
+@pytest.fixture
+def listener():
+    node = Listener()
+    node.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+    node.subscribe(JointTrajectory, "/pidoc/control", LATCHED_QOS)
+    yield node
+    node.close()
+
+
+def sample(t, position=(1.0,), velocity=(0.0,)):
+    msg = JointState(name=["vdp"], position=list(position), velocity=list(velocity))
+    msg.header.stamp = to_time(t)
+    return msg
+
+
+def publish_when_matched(listener, messages):
+    publisher = listener.node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
+    deadline = time.monotonic() + 20
+    while publisher.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "pidoc never subscribed to /vdp/charge"
+        time.sleep(0.05)
+    for msg in messages:
+        publisher.publish(msg)
+    return publisher
+
+
+def last_pidoc_status(listener, predicate, timeout, what):
+    messages = listener.wait_for(
+        lambda m: any(predicate(s) for s in statuses(m, "pidoc: training")), timeout, what)
+    return [s for s in statuses(messages, "pidoc: training") if predicate(s)][-1]
+
+
+def test_bad_samples_are_dropped_and_counted_and_a_restart_begins_a_new_buffer(listener):
+    pidoc = start_node("pidoc", layers=1, neurons=4, window=40, hop=40, max_iter=5)
+    good = [sample(0.1 * k, (math.sin(0.1 * k),)) for k in range(30)]
+    bad = [sample(3.0, (math.nan,)), sample(3.1, (1.0,), (math.inf,)), sample(3.2, ()),
+           sample(3.3, (1.0,), (0.0, 1.0)), sample(2.9, (1.0,))]       # 2.9 == last good stamp
+    restarted = [sample(0.05 * k, (math.cos(0.05 * k),)) for k in range(40)]
+    publish_when_matched(listener, good + bad + restarted)
+    status = last_pidoc_status(listener, lambda s: s.get("windows_published") == "1", 60,
+                               "the window after the restart")
+    assert status["samples_accepted"] == str(30 + 40)
+    assert status["dropped_not_finite"] == "2"
+    assert status["dropped_malformed"] == "2"
+    assert status["dropped_duplicate_stamp"] == "1"
+    assert status["dropped_discarded_on_restart"] == "30"
+    assert status["buffer_restarts"] == "1"
+    assert status["samples_dropped"] == str(2 + 2 + 1 + 30)
+    control = listener.messages["/pidoc/control"][-1]
+    assert seconds(control.header.stamp) == 0.0 and len(control.points) == 40
+    assert pidoc.poll() is None
+    code, output = stop(pidoc)
+    assert code == 0 and "Traceback" not in output
+
+
+def test_a_diverging_run_publishes_nothing_reports_error_and_the_node_goes_on(listener):
+    pidoc = start_node("pidoc", layers=1, neurons=4, window=20, hop=20, max_iter=5)
+    huge = [sample(0.1 * k, (1e39,)) for k in range(20)]          # finite, but not in float32
+    fine = [sample(2.0 + 0.1 * k, (math.sin(0.1 * k),)) for k in range(20)]
+    publisher = publish_when_matched(listener, huge)
+    status = last_pidoc_status(listener, lambda s: s.get("windows_filled") == "1"
+                               and s["state"] == "buffering", 60, "the diverged window")
+    errors = [s for array in listener.messages["/diagnostics"] for s in array.status
+              if s.name == "pidoc: training" and s.level == s.ERROR]
+    assert errors and "TrainingDiverged" in errors[-1].message
+    assert status["windows_published"] == "0" and not listener.messages["/pidoc/control"]
+    for msg in fine:
+        publisher.publish(msg)
+    last_pidoc_status(listener, lambda s: s.get("windows_published") == "1", 60,
+                      "the next window, trained")
+    code, output = stop(pidoc)
+    assert code == 0 and "Traceback" not in output
+
+
+def test_a_training_run_can_be_cancelled(listener):
+    pidoc = start_node("pidoc", layers=4, neurons=30, window=2000, hop=2000)
+    publish_when_matched(listener, [sample(0.01 * k, (math.sin(0.01 * k),)) for k in range(2000)])
+    last_pidoc_status(listener, lambda s: s["state"] == "training", 60, "training to start")
+    client = listener.node.create_client(Trigger, "/pidoc/cancel")
+    assert client.wait_for_service(timeout_sec=10)
+    future = client.call_async(Trigger.Request())
+    deadline = time.monotonic() + 10
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert future.result().success
+    status = last_pidoc_status(listener, lambda s: s.get("stop_reason") == "cancelled", 20,
+                               "the cancelled run")
+    assert status["windows_published"] == "0"
+    code, output = stop(pidoc)
+    assert code == 0 and "Traceback" not in output
+
+
+@pytest.mark.parametrize("node, params, reason", [
+    ("vdp_sim", {"mu": -1.0}, "mu out of range"),
+    ("vdp_sim", {"dt": 0.0}, "dt: must be > 0 (got 0.0)"),
+    ("pidoc", {"window": 1}, "window out of range"),
+    ("pidoc", {"reduction": "max"}, "reduction: must be one of sum, mean (got 'max')"),
+    ("pidoc_monitor", {"rmse_warn": 2.0, "rmse_error": 1.0}, "rmse_warn must be <= rmse_error"),
+])
+def test_invalid_parameters_are_refused_at_start_up(node, params, reason):
+    process = start_node(node, **params)
+    code, output = stop(process, timeout=30) if process.wait(30) is None else \
+        (process.returncode, process.stdout.read())
+    assert code == 2
+    assert reason in output and "Traceback" not in output
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig):
+    listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
+    processes = {"pidoc_monitor": start_node("pidoc_monitor"),
+                 "pidoc": start_node("pidoc", window=1500, hop=1500),
+                 "vdp_sim": start_node("vdp_sim", real_time_factor=0.0, wait_for_subscribers=3)}
+    last_pidoc_status(listener, lambda s: s["state"] == "training", 60, "pidoc to train")
+    for name, process in processes.items():
+        started = time.monotonic()
+        code, output = stop(process, sig, timeout=5.0)
+        assert code == 0, f"{name} on {sig.name}: exit {code} after {time.monotonic() - started:.1f} s\n{output}"
+        assert "Traceback" not in output, output
