@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .messages import seconds, trajectory_arrays
 from .metrics import trajectory_metrics
-from .ros_common import (DIAGNOSTICS_QOS, EXIT_FAILED, EXIT_OK, LATCHED_QOS, SAMPLE_QOS,
+from .ros_common import (DIAGNOSTICS_QOS, EXIT_FAILED, EXIT_OK, RESULT_READER_QOS, SAMPLE_QOS,
                          ParamSpec, declare_parameters, diagnostic_array, diagnostic_status,
                          parameter_values, run_node)
 
@@ -54,8 +54,10 @@ class PidocMonitor(Node):
         self.reports = 0
         self._pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(JointState, "/vdp/charge", self._on_sample, SAMPLE_QOS)
-        self.create_subscription(JointTrajectory, "/pidoc/control", self._on_control, LATCHED_QOS)
-        self.create_subscription(JointTrajectory, "/pidoc/desired", self._on_desired, LATCHED_QOS)
+        self.create_subscription(JointTrajectory, "/pidoc/control", self._on_control,
+                                 RESULT_READER_QOS)
+        self.create_subscription(JointTrajectory, "/pidoc/desired", self._on_desired,
+                                 RESULT_READER_QOS)
         output_dir = self.get_parameter("output_dir").value
         self._writer = _ReportWriter(Path(output_dir)) if output_dir else None
 

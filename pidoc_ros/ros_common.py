@@ -25,6 +25,9 @@ from rclpy.signals import SignalHandlerOptions
 # results: a late subscriber (ros2 topic echo started afterwards) still gets the latest
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# reading results: latched too, with room for a few that arrive while the reader is busy
+RESULT_READER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # samples: reliable with a deep history, so a fast simulator does not overrun a busy reader
 SAMPLE_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
