@@ -12,36 +12,46 @@ from matplotlib.figure import Figure
 from .desired import desired_trajectory
 
 
-def plot_trajectory(path, t, trajectory, x_free, v_free, amplitude: float,
-                    loss_history=None, title: str = "") -> None:
-    """Phase portraits (desired, controlled, free plant), x(t), x''(t), and the loss curve."""
+def draw_trajectory(axes, t, trajectory, x_free, v_free, amplitude: float,
+                    loss_history=None, label: str = "") -> None:
+    """Into 3 axes (4 with a loss history): phase portraits, x(t), x''(t), the loss curve."""
     x, x_dot, x_ddot = np.asarray(trajectory, dtype=float)
     x_desired, x_dot_desired, x_ddot_desired = desired_trajectory(np.asarray(t), amplitude)
-    panels = 4 if loss_history is not None else 3
-    fig = Figure(figsize=(4.2 * panels, 4.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, panels)
+    prefix = f"{label}: " if label else ""
 
     phase = axes[0]
     phase.plot(x_desired, x_dot_desired, "k--", lw=1, label=f"desired {amplitude:g} sin t")
     phase.plot(x_free, v_free, color="tab:gray", lw=0.8, label="free plant")
     phase.plot(x, x_dot, color="tab:red", lw=1, label="controlled (PIDOC)")
-    phase.set(xlabel="x (charge)", ylabel="x' (current)", title="phase portrait", aspect="equal")
-    phase.legend(loc="upper right", fontsize=7)
+    phase.set(xlabel="x (charge)", ylabel="x' (current)", title=prefix + "phase portrait")
+    phase.set_aspect("equal", adjustable="datalim")
+    phase.legend(loc="upper right", fontsize=6)
 
-    axes[1].plot(t, x_desired, "k--", lw=1, label="desired")
-    axes[1].plot(t, x, color="tab:red", lw=1, label="controlled")
-    axes[1].set(xlabel="t (s)", ylabel="x", title="x(t)")
-    axes[1].legend(loc="upper right", fontsize=7)
-
-    axes[2].plot(t, x_ddot_desired, "k--", lw=1, label="desired")
-    axes[2].plot(t, x_ddot, color="tab:red", lw=1, label="controlled")
-    axes[2].set(xlabel="t (s)", ylabel="x''", title="x''(t)")
-    axes[2].legend(loc="upper right", fontsize=7)
+    for ax, desired, actual, name in ((axes[1], x_desired, x, "x"),
+                                      (axes[2], x_ddot_desired, x_ddot, "x''")):
+        ax.plot(t, desired, "k--", lw=1, label="desired")
+        ax.plot(t, actual, color="tab:red", lw=1, label="controlled")
+        ax.set(xlabel="t (s)", ylabel=name, title=f"{prefix}{name}(t)")
+        ax.legend(loc="upper right", fontsize=6)
 
     if loss_history is not None:
         axes[3].semilogy(np.arange(len(loss_history)), loss_history, color="tab:blue", lw=1)
-        axes[3].set(xlabel="L-BFGS-B iteration", ylabel="loss", title="training loss")
+        axes[3].set(xlabel="L-BFGS-B iteration", ylabel="loss", title=prefix + "training loss")
+
+
+def new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_trajectory(path, t, trajectory, x_free, v_free, amplitude: float,
+                    loss_history=None, title: str = "") -> None:
+    """One run's Figure 3 panels (and its loss curve) in one PNG."""
+    panels = 3 if loss_history is None else 4
+    fig = new_figure(4.2 * panels, 4.0)
+    draw_trajectory(fig.subplots(1, panels), t, trajectory, x_free, v_free, amplitude,
+                    loss_history)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)

@@ -134,3 +134,31 @@ def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig)
         code, output = stop(process, sig, timeout=5.0)
         assert code == 0, f"{name} on {sig.name}: exit {code} after {time.monotonic() - started:.1f} s\n{output}"
         assert "Traceback" not in output, output
+
+
+def test_nodes_read_a_params_file(listener):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from rosgraph import NODES
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    params_file = Path(__file__).resolve().parent.parent / "config" / "benchmark.yaml"
+    process = subprocess.Popen([sys.executable, "-m", NODES["pidoc"], "--ros-args", "--params-file",
+                                str(params_file), "-p", "lam:=10.0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+    try:
+        client = AsyncParameterClient(listener.node, "pidoc")
+        assert client.wait_for_services(timeout_sec=20.0)
+        future = client.get_parameters(["window", "lam", "x0", "warm_start"])
+        deadline = time.monotonic() + 10
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        window, lam, x0, warm_start = future.result().values
+        assert window.integer_value == 3000 and lam.double_value == 10.0
+        assert math.isnan(x0.double_value) and warm_start.bool_value is True
+    finally:
+        code, output = stop(process)
+    assert code == 0 and "Traceback" not in output
