@@ -163,8 +163,12 @@ def _values(status) -> dict:
 
 
 def run_graph(args, kids: list[Child], env: dict, stop) -> tuple[Observed, str]:
-    """Listen on /diagnostics, start the nodes, follow them until done; what was seen and
-    how it ended. The listener comes first so that it misses none of the nodes' reports."""
+    """Start the nodes, listen on /diagnostics and follow them until done; what was seen and
+    how it ended. The nodes start first, while this process has no threads yet (a forked
+    child of a threaded process may deadlock before exec); the simulator holds its first
+    step until pidoc and the monitor subscribe, long after this listener is up."""
+    for child in kids:
+        start(child, env)
     os.environ.update(env)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -203,8 +207,6 @@ def run_graph(args, kids: list[Child], env: dict, stop) -> tuple[Observed, str]:
     deadline = time.monotonic() + args.timeout
     outcome = "timeout"
     try:
-        for child in kids:
-            start(child, env)
         while time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.2)
             for child in kids:

@@ -112,7 +112,7 @@ def _verdict(holds: bool, partly: bool = False) -> str:
     return "reproduced" if holds else "partly reproduced" if partly else "not reproduced"
 
 
-def findings(results: dict, arrays: dict) -> list[tuple[str, str, str, str]]:
+def findings(results: dict, arrays: dict, tables: dict) -> list[tuple[str, str, str, str]]:
     """(claim, verdict, what our runs show, figure) for PAPER.md's qualitative findings."""
     out = []
 
@@ -197,7 +197,7 @@ def findings(results: dict, arrays: dict) -> list[tuple[str, str, str, str]]:
                 _verdict(fit < 0.05), f"rms of x - (Lam / 2) x_data = {fit:.4f}.",
                 "figures/lambda.png, column 0"))
     printed = [(row["paper |E|"], row["our |E|, paper's x_ref"])
-               for table in results.get("_tables", {}).values() for row in table
+               for table in tables.values() for row in table
                if not math.isnan(row["our |E|, paper's x_ref"])]
     if printed:
         near = sum(abs(ours - paper) <= 0.2 * paper for paper, ours in printed)
@@ -272,7 +272,6 @@ def write_outputs(out: Path, names: list[str], cells, runs_dir: Path, failures: 
         print(f"\n{name}: {EXPERIMENTS[name]['title']}\n{text}", flush=True)
         if arrays.get(name):
             plot_experiment(out / "figures" / f"{name}.png", name, arrays[name], amplitudes[name])
-    results["_tables"] = tables
     timings.sort(reverse=True)
     distinct = {run_key(cfg) for *_, cfg in cells}
     total_train = sum({run_key(cfg): load_result(runs_dir, cfg)["train_time_s"]
@@ -290,7 +289,7 @@ def write_outputs(out: Path, names: list[str], cells, runs_dir: Path, failures: 
         "iteration relative to the row the paper normalises to 1.", "",
         "## Findings", "",
     ]
-    for claim, verdict, evidence, figure in findings(results, arrays):
+    for claim, verdict, evidence, figure in findings(results, arrays, tables):
         lines += [f"### {claim}", "", f"**{verdict}.** {evidence} ({figure})", ""]
     lines += ["## Where our figures differ from the paper's, and why", ""] + [
         f"- {item}" for item in differences(tables)] + [""]

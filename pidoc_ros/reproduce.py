@@ -110,7 +110,7 @@ def main(argv=None) -> int:
         base = PidocConfig(max_iter=args.max_iter, dtype=args.dtype, reduction=args.reduction,
                            threads=threads)
         for seed in args.seeds:
-            base.replace(seed=seed)
+            base.replace(seed=seed)                  # refuses a bad seed before any run
     except ConfigError as error:
         parser.error(str(error))
 
