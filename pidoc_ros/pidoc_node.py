@@ -169,8 +169,11 @@ class PidocNode(Node):
                                    f"{iteration}, loss {loss:.6g}", throttle_duration_sec=5.0)
         level, message = "OK", values["state"]
         if last is not None:
+            spacing = np.diff(last.job.window.t)
             values.update(window_index=last.job.window.index,
                           window_start_s=float(last.job.window.t[0]),
+                          window_median_spacing_s=float(np.median(spacing)),
+                          window_max_gap_s=float(spacing.max()),
                           latency_s=last.finished_at - last.job.full_at)
             if last.result is not None:
                 values.update(iterations=last.result.iterations,

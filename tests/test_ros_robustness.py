@@ -162,3 +162,28 @@ def test_nodes_read_a_params_file(listener):
     finally:
         code, output = stop(process)
     assert code == 0 and "Traceback" not in output
+
+
+def test_force_is_held_then_released_and_bad_forces_are_counted(listener):
+    from std_msgs.msg import Float64
+
+    listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
+    sim = start_node("vdp_sim", real_time_factor=5.0, force_timeout=0.5, wait_for_subscribers=1)
+    force = listener.node.create_publisher(Float64, "/vdp/force", 10)
+    listener.wait_for(lambda m: len(m["/vdp/charge"]) > 10, 30, "samples")
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:               # a steady 0.5, then one bad value
+        force.publish(Float64(data=0.5))
+        time.sleep(0.05)
+    force.publish(Float64(data=math.nan))
+    held = listener.messages["/vdp/charge"][-1]
+    assert list(held.effort) == [0.5]
+    time.sleep(1.5)                                    # nothing for longer than force_timeout
+    released = listener.messages["/vdp/charge"][-1]
+    assert list(released.effort) == [0.0]
+    status = listener.wait_for(
+        lambda m: any(s.get("forces_rejected") == "1" for s in statuses(m, "vdp_sim: plant")),
+        10, "the rejected force to be reported")
+    assert status
+    code, output = stop(sim)
+    assert code == 0 and "Traceback" not in output
