@@ -15,8 +15,15 @@ one flat vector, which is what L-BFGS-B works on.
 from __future__ import annotations
 
 import math
+import os
 
-import torch
+# MKL otherwise picks its thread count per call from the machine's load, and products summed
+# in another order make seeded runs differ from process to process. Read at MKL's first call.
+os.environ.setdefault("MKL_DYNAMIC", "FALSE")
+
+import torch  # noqa: E402
+
+from . import kernels  # noqa: E402
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -72,9 +79,9 @@ class _TaylorMlp(torch.autograd.Function):
         triple = streams
         for weight, bias in params[:-1]:
             z = torch.matmul(triple, weight.T)
-            z[0] += bias
-            saved.append((triple, *_tanh_forward(z)))
-            triple = saved[-1][1]
+            out = _tanh_forward(z, bias)
+            saved.append((triple, out, z))
+            triple = out
         weight, bias = params[-1]
         x = torch.matmul(triple, weight.T)[..., 0]
         x[0] += bias
@@ -102,25 +109,33 @@ class _TaylorMlp(torch.autograd.Function):
         return theta_grad, None, None
 
 
-def _tanh_forward(z):
-    """(y, y', y'') from (z, z', z''), and what the adjoint needs; overwrites z'' with r."""
+def _tanh_forward(z, bias):
+    """(y, y', y'') from the layer's product (z - b, z', z''); z keeps (y z', z', r) for the
+    adjoint, with r = z'' - 2 y z'^2 = y'' / g."""
     out = torch.empty_like(z)
+    if kernels.usable(z):
+        kernels.tanh_forward(z, bias, out)
+        return out
+    z[0] += bias
     y = torch.tanh(z[0], out=out[0])
-    y_slope = y * z[1]
-    reduced = z[2].addcmul_(y_slope, z[1], value=-2.0)      # r = z'' - 2 y z'^2 = y'' / g
+    torch.mul(y, z[1], out=z[0])
+    z[2].addcmul_(z[0], z[1], value=-2.0)
     torch.ops.aten.tanh_backward(z[1:], y, grad_input=out[1:])      # (g z', g r), g = 1 - y^2
-    return out, z, y_slope
+    return out
 
 
-def _tanh_adjoint(adjoint, out, z, y_slope):
+def _tanh_adjoint(adjoint, out, z):
     """Pull the adjoint of (y, y', y'') back to that of (z, z', z'').
 
     With y' = g z' and y'' = g r:  dy'/dy = -2 y z',  dy''/dy = -2 (y r + y' z').
     """
-    y, y_dot = out[0], out[1]
-    slope, reduced = z[1], z[2]
-    a_value, a_slope, a_curvature = adjoint[0], adjoint[1], adjoint[2]
     pulled = torch.empty_like(adjoint)
+    if kernels.usable(z):
+        kernels.tanh_adjoint(adjoint, out, z, pulled)
+        return pulled
+    y, y_dot = out[0], out[1]
+    y_slope, slope, reduced = z[0], z[1], z[2]
+    a_value, a_slope, a_curvature = adjoint[0], adjoint[1], adjoint[2]
     torch.ops.aten.tanh_backward(adjoint[1:], y, grad_input=pulled[1:])
     pulled[1].addcmul_(y_slope, pulled[2], value=-4.0)
     curvature_term = (y * reduced).addcmul_(y_dot, slope)

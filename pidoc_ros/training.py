@@ -6,6 +6,8 @@ cancelled from another thread between two iterations.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 import threading
 import time
@@ -106,6 +108,7 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
     Raises TrainingDiverged if the loss stops being finite.
     """
     cfg = problem.cfg
+    _keep_large_allocations_on_the_heap()
     if theta0 is None:
         theta0 = problem.net.initial_parameters(cfg.seed)
     if cfg.threads:
@@ -150,6 +153,20 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
                        stop_reason="cancelled" if cancelled else str(result.message),
                        train_time_s=elapsed, loss_history=np.asarray(history),
                        loss_terms=final_terms.as_floats(), cancelled=cancelled)
+
+
+@functools.cache
+def _keep_large_allocations_on_the_heap() -> None:
+    """An evaluation allocates ~20 MB of 1 MB temporaries. glibc maps blocks that large afresh
+    and unmaps them on release, so every evaluation paid thousands of page faults: half the
+    time of a training run. Served from the heap and kept, they are reused warm."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:                      # not glibc: nothing to tune
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    libc.mallopt(m_mmap_threshold, 1 << 30)
+    libc.mallopt(m_trim_threshold, 1 << 31)
 
 
 def _first_adam_step(grad: np.ndarray) -> np.ndarray:

@@ -4,7 +4,19 @@ import numpy as np
 import pytest
 import torch
 
+from pidoc_ros import kernels
 from pidoc_ros.network import TrajectoryNet
+
+
+@pytest.fixture(autouse=True, params=["fused", "tensor"])
+def layer_kernels(request, monkeypatch):
+    """Every test here runs on the fused CPU kernels and on plain tensor operations."""
+    if request.param == "fused":
+        if kernels._library() is None:
+            pytest.skip("no C compiler for the fused kernels")
+    else:
+        monkeypatch.setattr(kernels, "usable", lambda tensor: False)
+    return request.param
 
 
 def autograd_derivatives(net, theta, t):
@@ -85,6 +97,20 @@ def test_initialisation_is_seeded_truncated_xavier_with_zero_biases():
         if weight.numel() == 900:
             # a normal truncated at 2 sigma has a deviation of 0.88 sigma
             assert weight.std().item() == pytest.approx(0.88 * std, rel=0.1)
+
+
+def test_both_kernels_give_the_same_network():
+    net = TrajectoryNet(6, 30, 0.0, 30.0, "float64")
+    theta = net.initial_parameters(2)
+    streams = net.input_streams(torch.linspace(0.0, 30.0, 500, dtype=torch.float64))
+    fused = net(theta, streams)
+    original = kernels.usable
+    try:
+        kernels.usable = lambda tensor: False
+        tensor_ops = net(theta, streams)
+    finally:
+        kernels.usable = original
+    assert torch.max(torch.abs(fused - tensor_ops)) < 1e-12
 
 
 def test_time_span_must_be_increasing():
