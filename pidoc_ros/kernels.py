@@ -22,7 +22,10 @@ from pathlib import Path
 
 import torch
 
-FLAGS = ["-O3", "-march=native", "-ffast-math", "-fopenmp", "-shared", "-fPIC"]
+COMPILE = ["-O3", "-march=native", "-ffast-math", "-fopenmp", "-fPIC", "-c"]
+# linked apart: -ffast-math at link time would add crtfastmath, which switches on
+# flush-to-zero for the whole process when the library loads
+LINK = ["-shared", "-fopenmp"]
 SUFFIX = {torch.float32: "f32", torch.float64: "f64"}
 log = logging.getLogger(__name__)
 
@@ -44,7 +47,7 @@ def _library() -> ctypes.CDLL | None:
         log.info("no C compiler: the network uses plain tensor operations")
         return None
     source = resources.files("pidoc_ros").joinpath("_kernels.c").read_bytes()
-    key = hashlib.sha256(b"\0".join([source, " ".join([compiler, *FLAGS]).encode(),
+    key = hashlib.sha256(b"\0".join([source, " ".join([compiler, *COMPILE, *LINK]).encode(),
                                      platform.machine().encode(),
                                      _cpu_identity().encode()])).hexdigest()[:16]
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pidoc_ros"
@@ -54,8 +57,11 @@ def _library() -> ctypes.CDLL | None:
         with tempfile.TemporaryDirectory(dir=cache) as tmp:
             (Path(tmp) / "kernels.c").write_bytes(source)
             built = Path(tmp) / "kernels.so"
-            done = subprocess.run([compiler, *FLAGS, "kernels.c", "-o", built.name, "-lm"],
-                                  cwd=tmp, capture_output=True, text=True, timeout=120)
+            for step in ([compiler, *COMPILE, "kernels.c", "-o", "kernels.o"],
+                         [compiler, *LINK, "kernels.o", "-o", built.name, "-lm"]):
+                done = subprocess.run(step, cwd=tmp, capture_output=True, text=True, timeout=120)
+                if done.returncode != 0:
+                    break
             if done.returncode != 0:
                 log.warning("fused kernels failed to build, using tensor operations: %s",
                             done.stderr.strip()[-500:])

@@ -15,15 +15,10 @@ one flat vector, which is what L-BFGS-B works on.
 from __future__ import annotations
 
 import math
-import os
 
-# MKL otherwise picks its thread count per call from the machine's load, and products summed
-# in another order make seeded runs differ from process to process. Read at MKL's first call.
-os.environ.setdefault("MKL_DYNAMIC", "FALSE")
+import torch
 
-import torch  # noqa: E402
-
-from . import kernels  # noqa: E402
+from . import kernels
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 

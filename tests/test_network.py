@@ -124,3 +124,10 @@ def test_input_is_scaled_to_minus_one_one():
     np.testing.assert_allclose(streams[0, :, 0].numpy(), [-1.0, 0.0, 1.0])
     np.testing.assert_allclose(streams[1, :, 0].numpy(), [2.0 / 30.0] * 3)
     np.testing.assert_allclose(streams[2, :, 0].numpy(), [0.0] * 3)
+
+
+def test_loading_the_kernels_leaves_denormals_alone():
+    """A -ffast-math link would switch the whole process to flush-to-zero."""
+    kernels._library()
+    tiny = torch.tensor([1e-38], dtype=torch.float32) * 0.01
+    assert tiny.item() > 0.0
