@@ -11,14 +11,18 @@
 #include <math.h>
 #include <stddef.h>
 
+/* every (row, col) of one (rows, cols) stream; rows split among threads, cols vectorised */
+#define FOR_EACH_ELEMENT(rows, cols, threads)                                              \
+    _Pragma("omp parallel for schedule(static) num_threads(threads)")                     \
+    for (long row = 0; row < rows; ++row)                                                 \
+        _Pragma("omp simd")                                                               \
+        for (long col = 0; col < cols; ++col)
+
 #define TAYLOR_KERNELS(T, SUFFIX, TANH)                                                    \
 void tanh_forward_##SUFFIX(T *restrict z, const T *restrict bias, T *restrict out,        \
                            long rows, long cols, int threads) {                           \
     const long m = rows * cols;                                                           \
-    _Pragma("omp parallel for schedule(static) num_threads(threads)")                     \
-    for (long row = 0; row < rows; ++row) {                                               \
-        _Pragma("omp simd")                                                               \
-        for (long col = 0; col < cols; ++col) {                                           \
+    FOR_EACH_ELEMENT(rows, cols, threads) {                                               \
             const long i = row * cols + col;                                              \
             const T y = TANH(z[i] + bias[col]);                                           \
             const T g = 1 - y * y;                                                        \
@@ -30,17 +34,13 @@ void tanh_forward_##SUFFIX(T *restrict z, const T *restrict bias, T *restrict ou
             out[2 * m + i] = g * r;                                                       \
             z[i] = q;                                                                     \
             z[2 * m + i] = r;                                                             \
-        }                                                                                 \
     }                                                                                     \
 }                                                                                         \
 void tanh_adjoint_##SUFFIX(const T *restrict a, const T *restrict out,                    \
                            const T *restrict z, T *restrict p, long rows, long cols,      \
                            int threads) {                                                 \
     const long m = rows * cols;                                                           \
-    _Pragma("omp parallel for schedule(static) num_threads(threads)")                     \
-    for (long row = 0; row < rows; ++row) {                                               \
-        _Pragma("omp simd")                                                               \
-        for (long col = 0; col < cols; ++col) {                                           \
+    FOR_EACH_ELEMENT(rows, cols, threads) {                                               \
             const long i = row * cols + col;                                              \
             const T y = out[i], y_slope = out[m + i];                                     \
             const T q = z[i], slope = z[m + i], r = z[2 * m + i];                         \
@@ -50,7 +50,6 @@ void tanh_adjoint_##SUFFIX(const T *restrict a, const T *restrict out,          
             p[2 * m + i] = p2;                                                            \
             p[m + i] = g * a1 - 4 * q * p2;                                               \
             p[i] = g * (a0 - 2 * q * a1 - 2 * a2 * (y * r + y_slope * slope));            \
-        }                                                                                 \
     }                                                                                     \
 }
 

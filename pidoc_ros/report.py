@@ -249,14 +249,14 @@ def write_outputs(out: Path, names: list[str], cells, runs_dir: Path, failures: 
     results: dict = {}
     arrays: dict = {}
     amplitudes: dict = {}
-    timings = []
+    timings: dict[str, tuple[float, str]] = {}      # by run key: a shared run counts once
     for name, row, seed, cfg in cells:
         result = load_result(runs_dir, cfg)
         results.setdefault(name, {}).setdefault(row, [])
         if result is None:
             continue
         results[name][row].append(result)
-        timings.append((result["train_time_s"], f"{name} {row} (seed {seed})"))
+        timings.setdefault(run_key(cfg), (result["train_time_s"], f"{name} {row} (seed {seed})"))
         if seed == args.seeds[0]:
             arrays.setdefault(name, {})[row] = dict(np.load(runs_dir / f"{run_key(cfg)}.npz"))
             amplitudes.setdefault(name, {})[row] = cfg.amplitude
@@ -272,10 +272,9 @@ def write_outputs(out: Path, names: list[str], cells, runs_dir: Path, failures: 
         print(f"\n{name}: {EXPERIMENTS[name]['title']}\n{text}", flush=True)
         if arrays.get(name):
             plot_experiment(out / "figures" / f"{name}.png", name, arrays[name], amplitudes[name])
-    timings.sort(reverse=True)
+    slowest = sorted(timings.values(), reverse=True)
     distinct = {run_key(cfg) for *_, cfg in cells}
-    total_train = sum({run_key(cfg): load_result(runs_dir, cfg)["train_time_s"]
-                       for *_, cfg in cells if load_result(runs_dir, cfg)}.values())
+    total_train = sum(t for t, _ in timings.values())
     lines = [
         "# PIDOC reproduction report", "",
         f"`pidoc-reproduce --experiment {args.experiment} --jobs {args.jobs} --max-iter "
@@ -283,7 +282,7 @@ def write_outputs(out: Path, names: list[str], cells, runs_dir: Path, failures: 
         + " ".join(map(str, args.seeds)) + "`", "",
         f"{len(distinct)} distinct runs ({len(failures)} failed); this invocation took "
         f"{wall_s:.1f} s of wall time; the runs' training times add up to {total_train:.1f} s. "
-        "Slowest: " + ", ".join(f"{label} {t:.1f} s" for t, label in timings[:5]) + ".", "",
+        "Slowest: " + ", ".join(f"{label} {t:.1f} s" for t, label in slowest[:5]) + ".", "",
         "Paper's values: " + paper["source"] + ". Our |E| is `paper_error_as_published`, "
         "the formula the paper's printed values come from (PAPER.md); our T_tilde is time per "
         "iteration relative to the row the paper normalises to 1.", "",
