@@ -1,57 +1,378 @@
-/* Fused elementwise kernels of one tanh layer in Taylor mode (see network.py).
+/* The PIDOC network in Taylor mode, forward and adjoint, in one pass per block of points.
  *
- * Forward, per element, from the layer's matrix product z (bias not yet added), z', z'':
- *     y = tanh(z + b), g = 1 - y^2, q = y z', r = z'' - 2 q z'
- *     out = (y, g z', g r);  z' stays, q and r overwrite z and z'' for the adjoint.
- * Adjoint, from the adjoint a = (a0, a1, a2) of out, into p = that of (z, z', z''):
- *     p2 = g a2,  p1 = g a1 - 4 q p2,  p0 = g (a0 - 2 q a1 - 2 a2 (y r + y' z'))
- * One pass over memory each, where the same lines as separate tensor operations take
- * about ten.
+ * The math is network.py's: each tanh layer maps (h, h', h'') to (y, y', y'') with
+ *     z = W h + b, z' = W h', z'' = W h'',  y = tanh z, g = 1 - y^2, q = y z',
+ *     r = z'' - 2 q z',  y' = g z',  y'' = g r
+ * and its adjoint pulls a = (a0, a1, a2) of (y, y', y'') back to p of (z, z', z''):
+ *     p2 = g a2,  p1 = g a1 - 4 q p2,  p0 = g (a0 - 2 q a1 - 2 a2 (y r + y' z')).
+ *
+ * Why one kernel for the whole network: layer by layer, every line above is a pass over
+ * megabytes of activations and an evaluation is bound by memory traffic. Here points go
+ * in blocks small enough that all of a block's activations stay in the core's cache:
+ * through every layer forward, then (for the gradient) back, the weight gradient summed
+ * per thread. What is left is arithmetic. The gradient recomputes the forward pass rather
+ * than keeping it, which is cheaper than a round trip through memory.
+ *
+ * Inside a block a layer's triple is a (features, 3 BLOCK) matrix, column s BLOCK + b
+ * holding stream s of point b, so vector lanes run over points and any width vectorises.
+ * Widths are padded with zeros to a multiple of UNIT, the rows of a register tile; padded
+ * points carry a zero adjoint. Blocks are split among threads in fixed ranges and the
+ * partial sums added in a fixed order, so a run repeats bit for bit at a thread count.
+ *
+ * Compiled once per floating type: -DREAL=float -DSUFFIX=f32, -DREAL=double -DSUFFIX=f64.
  */
-#include <math.h>
-#include <stddef.h>
+#include <omp.h>
+#include <stdlib.h>
+#include <string.h>
+#include <tgmath.h>
 
-/* every (row, col) of one (rows, cols) stream; rows split among threads, cols vectorised */
-#define FOR_EACH_ELEMENT(rows, cols, threads)                                              \
-    _Pragma("omp parallel for schedule(static) num_threads(threads)")                     \
-    for (long row = 0; row < rows; ++row)                                                 \
-        _Pragma("omp simd")                                                               \
-        for (long col = 0; col < cols; ++col)
+typedef REAL real;
+#ifdef __AVX512F__
+#define VECTOR_BYTES 64
+#else
+#define VECTOR_BYTES 32
+#endif
+typedef real vec __attribute__((vector_size(VECTOR_BYTES)));
+#define LANES ((long)(VECTOR_BYTES / sizeof(real)))
 
-#define TAYLOR_KERNELS(T, SUFFIX, TANH)                                                    \
-void tanh_forward_##SUFFIX(T *restrict z, const T *restrict bias, T *restrict out,        \
-                           long rows, long cols, int threads) {                           \
-    const long m = rows * cols;                                                           \
-    FOR_EACH_ELEMENT(rows, cols, threads) {                                               \
-            const long i = row * cols + col;                                              \
-            const T y = TANH(z[i] + bias[col]);                                           \
-            const T g = 1 - y * y;                                                        \
-            const T slope = z[m + i];                                                     \
-            const T q = y * slope;                                                        \
-            const T r = z[2 * m + i] - 2 * q * slope;                                     \
-            out[i] = y;                                                                   \
-            out[m + i] = g * slope;                                                       \
-            out[2 * m + i] = g * r;                                                       \
-            z[i] = q;                                                                     \
-            z[2 * m + i] = r;                                                             \
-    }                                                                                     \
-}                                                                                         \
-void tanh_adjoint_##SUFFIX(const T *restrict a, const T *restrict out,                    \
-                           const T *restrict z, T *restrict p, long rows, long cols,      \
-                           int threads) {                                                 \
-    const long m = rows * cols;                                                           \
-    FOR_EACH_ELEMENT(rows, cols, threads) {                                               \
-            const long i = row * cols + col;                                              \
-            const T y = out[i], y_slope = out[m + i];                                     \
-            const T q = z[i], slope = z[m + i], r = z[2 * m + i];                         \
-            const T g = 1 - y * y;                                                        \
-            const T a0 = a[i], a1 = a[m + i], a2 = a[2 * m + i];                          \
-            const T p2 = g * a2;                                                          \
-            p[2 * m + i] = p2;                                                            \
-            p[m + i] = g * a1 - 4 * q * p2;                                               \
-            p[i] = g * (a0 - 2 * q * a1 - 2 * a2 * (y * r + y_slope * slope));            \
-    }                                                                                     \
+#define UNIT 6            /* rows of a register tile; widths are padded to a multiple */
+#define TILE_VECTORS 4    /* vectors of columns in a product tile: 6 x 4 accumulators */
+#define GRAD_DEPTH 3      /* inputs in a weight-gradient tile: 6 x 3 accumulators */
+#define BLOCK 128         /* points per block */
+#define COLUMNS (3 * BLOCK)
+_Static_assert(COLUMNS % (TILE_VECTORS * VECTOR_BYTES / sizeof(real)) == 0, "tile columns");
+_Static_assert(UNIT % GRAD_DEPTH == 0, "gradient tile");
+
+#define JOIN(name, suffix) name##_##suffix
+#define EXPAND(name, suffix) JOIN(name, suffix)
+#define PUBLIC(name) EXPAND(name, SUFFIX)
+
+static long padded(long width) { return (width + UNIT - 1) / UNIT * UNIT; }
+
+static size_t aligned(size_t bytes) { return (bytes + 63) / 64 * 64; }
+
+/* The parameters, zero-padded: per affine map its weight, its transpose and its bias. */
+typedef struct {
+    long maps;
+    long *rows, *depth;                  /* padded output and input widths per map */
+    real **weight, **weight_t, **bias;
+    void *storage;
+} Net;
+
+/* false when out of memory */
+static int net_from_theta(const real *theta, const long *widths, long maps, Net *net) {
+    long reals = 0;
+    for (long l = 0; l < maps; ++l)
+        reals += (2 * padded(widths[l]) + 1) * padded(widths[l + 1]);
+    const size_t index_bytes = aligned(2 * maps * sizeof(long) + 3 * maps * sizeof(real *));
+    net->storage = calloc(1, index_bytes + reals * sizeof(real));
+    if (net->storage == NULL)
+        return 0;
+    net->maps = maps;
+    net->rows = net->storage;
+    net->depth = net->rows + maps;
+    net->weight = (real **)(net->depth + maps);
+    net->weight_t = net->weight + maps;
+    net->bias = net->weight_t + maps;
+    real *next = (real *)((char *)net->storage + index_bytes);
+    for (long l = 0; l < maps; ++l) {
+        const long rows = widths[l + 1], depth = widths[l];
+        const long prows = net->rows[l] = padded(rows), pdepth = net->depth[l] = padded(depth);
+        net->weight[l] = next;
+        net->weight_t[l] = next + prows * pdepth;
+        net->bias[l] = next + 2 * prows * pdepth;
+        next += (2 * pdepth + 1) * prows;
+        for (long j = 0; j < rows; ++j) {
+            for (long k = 0; k < depth; ++k) {
+                net->weight[l][j * pdepth + k] = theta[j * depth + k];
+                net->weight_t[l][k * prows + j] = theta[j * depth + k];
+            }
+            net->bias[l][j] = theta[rows * depth + j];
+        }
+        theta += rows * depth + rows;
+    }
+    return 1;
 }
 
-TAYLOR_KERNELS(float, f32, tanhf)
-TAYLOR_KERNELS(double, f64, tanh)
+/* out (rows, COLUMNS) = m (rows, depth) . in (depth, COLUMNS) */
+static void product(const real *restrict m, long rows, long depth,
+                    const real *restrict in, real *restrict out) {
+    for (long col = 0; col < COLUMNS; col += TILE_VECTORS * LANES)
+        for (long row = 0; row < rows; row += UNIT) {
+            vec acc[UNIT][TILE_VECTORS];
+            for (int r = 0; r < UNIT; ++r)
+                for (int v = 0; v < TILE_VECTORS; ++v)
+                    acc[r][v] = (vec){0};
+            for (long k = 0; k < depth; ++k) {
+                const vec *h = (const vec *)(in + k * COLUMNS + col);
+                for (int r = 0; r < UNIT; ++r) {
+                    const real w = m[(row + r) * depth + k];
+                    for (int v = 0; v < TILE_VECTORS; ++v)
+                        acc[r][v] += w * h[v];
+                }
+            }
+            for (int r = 0; r < UNIT; ++r)
+                for (int v = 0; v < TILE_VECTORS; ++v)
+                    *(vec *)(out + (row + r) * COLUMNS + col + v * LANES) = acc[r][v];
+        }
+}
+
+/* g (rows, depth), per-lane partial sums, += p (rows, COLUMNS) . in (depth, COLUMNS)^T */
+static void add_weight_grad(const real *restrict p, long rows, const real *restrict in,
+                            long depth, vec *restrict g) {
+    for (long row = 0; row < rows; row += UNIT)
+        for (long k = 0; k < depth; k += GRAD_DEPTH) {
+            vec acc[UNIT][GRAD_DEPTH];
+            for (int r = 0; r < UNIT; ++r)
+                for (int q = 0; q < GRAD_DEPTH; ++q)
+                    acc[r][q] = g[(row + r) * depth + k + q];
+            for (long col = 0; col < COLUMNS; col += LANES) {
+                vec h[GRAD_DEPTH];
+                for (int q = 0; q < GRAD_DEPTH; ++q)
+                    h[q] = *(const vec *)(in + (k + q) * COLUMNS + col);
+                for (int r = 0; r < UNIT; ++r) {
+                    const vec pr = *(const vec *)(p + (row + r) * COLUMNS + col);
+                    for (int q = 0; q < GRAD_DEPTH; ++q)
+                        acc[r][q] += pr * h[q];
+                }
+            }
+            for (int r = 0; r < UNIT; ++r)
+                for (int q = 0; q < GRAD_DEPTH; ++q)
+                    g[(row + r) * depth + k + q] = acc[r][q];
+        }
+}
+
+/* g (rows), per-lane partial sums, += the value stream of p: the bias enters z alone */
+static void add_bias_grad(const real *restrict p, long rows, vec *restrict g) {
+    for (long row = 0; row < rows; ++row)
+        for (long col = 0; col < BLOCK; col += LANES)
+            g[row] += *(const vec *)(p + row * COLUMNS + col);
+}
+
+/* z = (W h, W h', W h'') -> out = (y, y', y''); z becomes (q, z', r) for the adjoint */
+static void tanh_forward(real *restrict z, const real *restrict bias, real *restrict out,
+                         long rows) {
+    for (long row = 0; row < rows; ++row) {
+        real *restrict value = z + row * COLUMNS, *restrict slope = value + BLOCK;
+        real *restrict curvature = slope + BLOCK;
+        real *restrict y = out + row * COLUMNS;
+        const real b = bias[row];
+#pragma omp simd
+        for (long i = 0; i < BLOCK; ++i) {
+            const real t = tanh(value[i] + b);
+            const real g = 1 - t * t;
+            const real q = t * slope[i];
+            const real r = curvature[i] - 2 * q * slope[i];
+            y[i] = t;
+            y[BLOCK + i] = g * slope[i];
+            y[2 * BLOCK + i] = g * r;
+            value[i] = q;
+            curvature[i] = r;
+        }
+    }
+}
+
+/* the adjoint a of (y, y', y'') -> p of (z, z', z'') */
+static void tanh_adjoint(const real *restrict a, const real *restrict out,
+                         const real *restrict z, real *restrict p, long rows) {
+    for (long row = 0; row < rows; ++row) {
+        const long base = row * COLUMNS;
+#pragma omp simd
+        for (long i = base; i < base + BLOCK; ++i) {
+            const real y = out[i], y_slope = out[BLOCK + i];
+            const real q = z[i], slope = z[BLOCK + i], r = z[2 * BLOCK + i];
+            const real g = 1 - y * y;
+            const real p2 = g * a[2 * BLOCK + i];
+            p[2 * BLOCK + i] = p2;
+            p[BLOCK + i] = g * a[BLOCK + i] - 4 * q * p2;
+            p[i] = g * (a[i] - 2 * q * a[BLOCK + i]
+                        - 2 * a[2 * BLOCK + i] * (y * r + y_slope * slope));
+        }
+    }
+}
+
+/* One thread's buffers: a block's activations for every layer and its gradient sums. */
+typedef struct {
+    real *input, *result, *adjoint, *pulled;
+    real **out, **saved;                 /* per tanh layer: (y, y', y'') and (q, z', r) */
+    vec **weight_grad, **bias_grad;      /* per map */
+} Work;
+
+static size_t grad_vectors(const Net *net) {
+    size_t vectors = 0;
+    for (long l = 0; l < net->maps; ++l)
+        vectors += (net->depth[l] + 1) * net->rows[l];
+    return vectors;
+}
+
+static size_t work_bytes(const Net *net) {
+    const long maps = net->maps;
+    long widest = 0, rows = net->depth[0] + net->rows[maps - 1];
+    for (long l = 0; l < maps; ++l) {
+        widest = net->rows[l] > widest ? net->rows[l] : widest;
+        rows += l < maps - 1 ? 2 * net->rows[l] : 0;
+    }
+    return aligned(aligned(4 * maps * sizeof(void *)) + grad_vectors(net) * sizeof(vec)
+                   + (rows + 2 * widest) * COLUMNS * sizeof(real));
+}
+
+/* lays out one thread's buffers in `storage` (work_bytes, 64-byte aligned), sums zeroed */
+static Work work_in(const Net *net, void *storage) {
+    const long maps = net->maps;
+    Work w;
+    w.out = storage;
+    w.saved = w.out + maps;
+    w.weight_grad = (vec **)(w.saved + maps);
+    w.bias_grad = w.weight_grad + maps;
+    vec *grads = (vec *)((char *)storage + aligned(4 * maps * sizeof(void *)));
+    memset(grads, 0, grad_vectors(net) * sizeof(vec));
+    real *next = (real *)(grads + grad_vectors(net));
+    long widest = 0;
+    for (long l = 0; l < maps; ++l) {
+        widest = net->rows[l] > widest ? net->rows[l] : widest;
+        w.weight_grad[l] = grads;
+        w.bias_grad[l] = grads + net->rows[l] * net->depth[l];
+        grads = w.bias_grad[l] + net->rows[l];
+        if (l < maps - 1) {
+            w.out[l] = next;
+            w.saved[l] = next + net->rows[l] * COLUMNS;
+            next += 2 * net->rows[l] * COLUMNS;
+        }
+    }
+    w.input = next;
+    w.result = w.input + net->depth[0] * COLUMNS;
+    w.adjoint = w.result + net->rows[maps - 1] * COLUMNS;
+    w.pulled = w.adjoint + widest * COLUMNS;
+    return w;
+}
+
+/* Copies points [first, first + count) of a (3, n) array into row 0 of a block matrix of
+ * `rows` rows, zeros elsewhere. */
+static void load_block(const real *from, long n, long first, long count, real *block,
+                       long rows) {
+    memset(block, 0, rows * COLUMNS * sizeof(real));
+    for (int s = 0; s < 3; ++s)
+        memcpy(block + s * BLOCK, from + s * n + first, count * sizeof(real));
+}
+
+static void block_forward(const Net *net, const real *streams, long n, long first,
+                          long count, Work *w) {
+    load_block(streams, n, first, count, w->input, net->depth[0]);
+    const real *h = w->input;
+    const long last = net->maps - 1;
+    for (long l = 0; l < last; ++l) {
+        product(net->weight[l], net->rows[l], net->depth[l], h, w->saved[l]);
+        tanh_forward(w->saved[l], net->bias[l], w->out[l], net->rows[l]);
+        h = w->out[l];
+    }
+    product(net->weight[last], net->rows[last], net->depth[last], h, w->result);
+}
+
+static void block_backward(const Net *net, const real *adjoint, long n, long first,
+                           long count, Work *w) {
+    const long last = net->maps - 1;
+    load_block(adjoint, n, first, count, w->pulled, net->rows[last]);
+    for (long l = last; l >= 0; --l) {
+        if (l < last)
+            tanh_adjoint(w->adjoint, w->out[l], w->saved[l], w->pulled, net->rows[l]);
+        const real *in = l > 0 ? w->out[l - 1] : w->input;
+        add_weight_grad(w->pulled, net->rows[l], in, net->depth[l], w->weight_grad[l]);
+        add_bias_grad(w->pulled, net->rows[l], w->bias_grad[l]);
+        if (l > 0)
+            product(net->weight_t[l], net->depth[l], net->rows[l], w->pulled, w->adjoint);
+    }
+}
+
+static real lane_sum(vec v) {
+    real sum = 0;
+    for (long i = 0; i < LANES; ++i)
+        sum += v[i];
+    return sum;
+}
+
+/* theta's gradient from one thread's lane sums, into `grad` (unpadded, flat) */
+static void gather_grad(const Net *net, const long *widths, const Work *w, real *grad) {
+    for (long l = 0; l < net->maps; ++l) {
+        const long rows = widths[l + 1], depth = widths[l], pdepth = net->depth[l];
+        for (long j = 0; j < rows; ++j) {
+            for (long k = 0; k < depth; ++k)
+                grad[j * depth + k] = lane_sum(w->weight_grad[l][j * pdepth + k]);
+            grad[rows * depth + j] = lane_sum(w->bias_grad[l][j]);
+        }
+        grad += rows * depth + rows;
+    }
+}
+
+static long parameter_count(const long *widths, long maps) {
+    long count = 0;
+    for (long l = 0; l < maps; ++l)
+        count += widths[l + 1] * widths[l] + widths[l + 1];
+    return count;
+}
+
+/* team's share of the blocks: a fixed range, so that sums go in a fixed order */
+static void block_range(long n, int team, int teams, long *start, long *stop) {
+    const long blocks = (n + BLOCK - 1) / BLOCK;
+    *start = blocks * team / teams;
+    *stop = blocks * (team + 1) / teams;
+}
+
+static long block_size(long n, long first) { return n - first < BLOCK ? n - first : BLOCK; }
+
+/* every block forward, writing x where given, then back where adjoint is given */
+static int run_blocks(const Net *net, const long *widths, const real *streams, long n,
+                      real *x, const real *adjoint, real *grad, int threads) {
+    const size_t bytes = work_bytes(net);
+    const long size = parameter_count(widths, net->maps);
+    const real output_bias = net->bias[net->maps - 1][0];
+    char *storage = aligned_alloc(64, bytes * threads);
+    real *partial = adjoint ? calloc(threads * size, sizeof(real)) : NULL;
+    if (storage == NULL || (adjoint != NULL && partial == NULL)) {
+        free(storage);
+        free(partial);
+        return 0;
+    }
+    int teams = 1;
+#pragma omp parallel num_threads(threads)
+    {
+        const int team = omp_get_thread_num();
+        if (team == 0)
+            teams = omp_get_num_threads();
+        Work w = work_in(net, storage + team * bytes);
+        long start, stop;
+        block_range(n, team, omp_get_num_threads(), &start, &stop);
+        for (long first = start * BLOCK; first < stop * BLOCK; first += BLOCK) {
+            const long count = block_size(n, first);
+            block_forward(net, streams, n, first, count, &w);
+            for (int s = 0; x != NULL && s < 3; ++s)
+                for (long i = 0; i < count; ++i)
+                    x[s * n + first + i] = w.result[s * BLOCK + i] + (s == 0 ? output_bias : 0);
+            if (adjoint != NULL)
+                block_backward(net, adjoint, n, first, count, &w);
+        }
+        if (adjoint != NULL)
+            gather_grad(net, widths, &w, partial + team * size);
+    }
+    for (long i = 0; adjoint != NULL && i < size; ++i) {
+        real sum = 0;
+        for (int team = 0; team < teams; ++team)
+            sum += partial[team * size + i];
+        grad[i] = sum;
+    }
+    free(storage);
+    free(partial);
+    return 1;
+}
+
+/* The one entry point: with x, the network's (x, x', x'') at the input streams (3, n) into
+ * x (3, n); with adjoint (3, n), the gradient in theta of sum(adjoint * x) into grad. Either
+ * may be NULL. 0 when out of memory. */
+int PUBLIC(network)(const real *theta, const long *widths, long maps, const real *streams,
+                    long n, real *x, const real *adjoint, real *grad, int threads) {
+    Net net;
+    if (!net_from_theta(theta, widths, maps, &net))
+        return 0;
+    const int done = run_blocks(&net, widths, streams, n, x, adjoint, grad, threads);
+    free(net.storage);
+    return done;
+}

@@ -1,10 +1,11 @@
-"""Fused CPU kernels for the tanh layers (`_kernels.c`), compiled on first use.
+"""The whole network's forward pass and adjoint as one C kernel (`_kernels.c`), built on first use.
 
-The same few lines of `network.py`, done in one pass over memory instead of about ten
-tensor operations; an evaluation is memory-bound, so this is most of what separates it
-from the arithmetic limit. Built with the system C compiler into a per-user cache and
-loaded with ctypes (which releases the GIL during a call). Without a compiler, on another
-device, or with PIDOC_KERNELS=torch, the network uses plain tensor operations: same math.
+Layer by layer, an evaluation of the network is a dozen passes over megabytes of
+activations and is bound by memory traffic; the kernel takes the points in blocks that
+stay in cache through every layer, which leaves arithmetic (see `_kernels.c`). Built with
+the system C compiler into a per-user cache and loaded with ctypes (which releases the GIL
+during a call). Without a compiler, on another device, or with PIDOC_KERNELS=torch, the
+network uses plain tensor operations: same math.
 """
 from __future__ import annotations
 
@@ -23,10 +24,13 @@ from pathlib import Path
 import torch
 
 COMPILE = ["-O3", "-march=native", "-ffast-math", "-fopenmp", "-fPIC", "-c"]
+if platform.machine() in ("x86_64", "AMD64"):
+    COMPILE.append("-mprefer-vector-width=512")     # tanh on full AVX-512 vectors where there
+
+TYPES = {torch.float32: ("float", "f32"), torch.float64: ("double", "f64")}
 # linked apart: -ffast-math at link time would add crtfastmath, which switches on
 # flush-to-zero for the whole process when the library loads
 LINK = ["-shared", "-fopenmp"]
-SUFFIX = {torch.float32: "f32", torch.float64: "f64"}
 log = logging.getLogger(__name__)
 
 
@@ -48,6 +52,7 @@ def _library() -> ctypes.CDLL | None:
         return None
     source = resources.files("pidoc_ros").joinpath("_kernels.c").read_bytes()
     key = hashlib.sha256(b"\0".join([source, " ".join([compiler, *COMPILE, *LINK]).encode(),
+                                     repr(sorted(TYPES.values())).encode(),
                                      platform.machine().encode(),
                                      _cpu_identity().encode()])).hexdigest()[:16]
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pidoc_ros"
@@ -57,8 +62,10 @@ def _library() -> ctypes.CDLL | None:
         with tempfile.TemporaryDirectory(dir=cache) as tmp:
             (Path(tmp) / "kernels.c").write_bytes(source)
             built = Path(tmp) / "kernels.so"
-            for step in ([compiler, *COMPILE, "kernels.c", "-o", "kernels.o"],
-                         [compiler, *LINK, "kernels.o", "-o", built.name, "-lm"]):
+            objects = [f"{suffix}.o" for _, suffix in TYPES.values()]
+            steps = [[compiler, *COMPILE, f"-DREAL={real}", f"-DSUFFIX={suffix}", "kernels.c",
+                      "-o", f"{suffix}.o"] for real, suffix in TYPES.values()]
+            for step in [*steps, [compiler, *LINK, *objects, "-o", built.name, "-lm"]]:
                 done = subprocess.run(step, cwd=tmp, capture_output=True, text=True, timeout=120)
                 if done.returncode != 0:
                     break
@@ -68,28 +75,45 @@ def _library() -> ctypes.CDLL | None:
                 return None
             os.replace(built, path)               # whole or not at all, for parallel builds
     library = ctypes.CDLL(str(path))
-    pointer, long, integer = ctypes.c_void_p, ctypes.c_long, ctypes.c_int
-    for suffix in SUFFIX.values():
-        getattr(library, f"tanh_forward_{suffix}").argtypes = [pointer] * 3 + [long, long, integer]
-        getattr(library, f"tanh_adjoint_{suffix}").argtypes = [pointer] * 4 + [long, long, integer]
+    for _, suffix in TYPES.values():
+        entry = getattr(library, f"network_{suffix}")
+        entry.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
+                          ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                          ctypes.c_int]
+        entry.restype = ctypes.c_int
     return library
 
 
 def usable(tensor: torch.Tensor) -> bool:
-    return tensor.device.type == "cpu" and tensor.dtype in SUFFIX and _library() is not None
+    return tensor.device.type == "cpu" and tensor.dtype in TYPES and _library() is not None
 
 
-def tanh_forward(z: torch.Tensor, bias: torch.Tensor, out: torch.Tensor) -> None:
-    """z (3, N, K) -> out (y, y', y''); z becomes (y z', z', r). All contiguous."""
-    _, rows, cols = z.shape
-    getattr(_library(), f"tanh_forward_{SUFFIX[z.dtype]}")(
-        z.data_ptr(), bias.contiguous().data_ptr(), out.data_ptr(), rows, cols,
-        torch.get_num_threads())
+def _run(theta: torch.Tensor, widths: list[int], streams: torch.Tensor,
+         x: torch.Tensor | None = None, adjoint: torch.Tensor | None = None,
+         grad: torch.Tensor | None = None) -> None:
+    entry = getattr(_library(), f"network_{TYPES[theta.dtype][1]}")
+    pointer = (lambda tensor: None if tensor is None else tensor.data_ptr())
+    done = entry(pointer(theta), (ctypes.c_long * len(widths))(*widths), len(widths) - 1,
+                 pointer(streams), streams.shape[1], pointer(x), pointer(adjoint), pointer(grad),
+                 torch.get_num_threads())
+    if not done:
+        raise MemoryError("out of memory for the network kernel's buffers")
 
 
-def tanh_adjoint(adjoint: torch.Tensor, out: torch.Tensor, z: torch.Tensor,
-                 pulled: torch.Tensor) -> None:
-    _, rows, cols = z.shape
-    getattr(_library(), f"tanh_adjoint_{SUFFIX[z.dtype]}")(
-        adjoint.contiguous().data_ptr(), out.data_ptr(), z.data_ptr(), pulled.data_ptr(),
-        rows, cols, torch.get_num_threads())
+def network_forward(theta: torch.Tensor, widths: list[int], streams: torch.Tensor) -> torch.Tensor:
+    """(x, x', x'') of shape (3, N) from the input streams (3, N, 1)."""
+    theta = theta.detach().contiguous()
+    streams = streams.to(theta.dtype).contiguous()
+    x = torch.empty(3, streams.shape[1], dtype=theta.dtype)
+    _run(theta, widths, streams, x=x)
+    return x
+
+
+def network_backward(theta: torch.Tensor, widths: list[int], streams: torch.Tensor,
+                     adjoint: torch.Tensor) -> torch.Tensor:
+    """The gradient in theta of sum(adjoint * x), x the (3, N) output."""
+    theta = theta.detach().contiguous()
+    grad = torch.empty_like(theta)
+    _run(theta, widths, streams.to(theta.dtype).contiguous(),
+         adjoint=adjoint.to(theta.dtype).contiguous(), grad=grad)
+    return grad

@@ -10,6 +10,7 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import os
 import queue
 import sys
 import threading
@@ -164,9 +165,18 @@ class _ReportWriter:
         while (item := self._queue.get()) is not None:
             number, report, (t, control, plant_t, plant, amplitude) = item
             stem = self._directory / f"window_{number:04d}"
-            stem.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
-            plot_trajectory(stem.with_suffix(".png"), t, control, plant[0], plant[1], amplitude,
-                            title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s")
+            _write_whole(stem.with_suffix(".json"),
+                         lambda path: path.write_text(json.dumps(report, indent=2) + "\n"))
+            _write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
+                path, t, control, plant[0], plant[1], amplitude,
+                title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
+
+
+def _write_whole(path: Path, write) -> None:
+    """Whoever watches the directory sees a file whole or not at all."""
+    partial = path.with_suffix(".partial" + path.suffix)
+    write(partial)
+    os.replace(partial, path)
 
 
 def main(args=None) -> int:

@@ -9,8 +9,10 @@ that of its output (Taylor mode, exact):
     y' = g z',    y'' = g (z'' - 2 y z'^2)
 
 and the gradient of any loss of (x, x', x'') with respect to the parameters comes from the
-hand-derived adjoint of those few lines, as one autograd `Function`. Parameters live in
-one flat vector, which is what L-BFGS-B works on.
+hand-derived adjoint of those few lines, as one autograd `Function`. On a CPU with a C
+compiler both passes run as one kernel over the whole network (`kernels`); the tensor
+operations here are the same math for every other case. Parameters live in one flat
+vector, which is what L-BFGS-B works on.
 """
 from __future__ import annotations
 
@@ -69,6 +71,10 @@ class TrajectoryNet:
 class _TaylorMlp(torch.autograd.Function):
     @staticmethod
     def forward(ctx, theta, net, streams):
+        ctx.net, ctx.theta, ctx.streams = net, theta, streams
+        ctx.fused = kernels.usable(theta)
+        if ctx.fused:
+            return kernels.network_forward(theta, net.widths, streams)
         params = net.unflatten(theta)
         saved = []
         triple = streams
@@ -81,11 +87,14 @@ class _TaylorMlp(torch.autograd.Function):
         x = torch.matmul(triple, weight.T)[..., 0]
         x[0] += bias
         saved.append((triple,))
-        ctx.net, ctx.theta, ctx.saved = net, theta, saved
+        ctx.saved = saved
         return x
 
     @staticmethod
     def backward(ctx, grad_out):
+        if ctx.fused:
+            return kernels.network_backward(ctx.theta, ctx.net.widths, ctx.streams,
+                                            grad_out), None, None
         theta_grad = torch.empty_like(ctx.theta)
         params = ctx.net.unflatten(ctx.theta)
         grads = ctx.net.unflatten(theta_grad)
@@ -108,9 +117,6 @@ def _tanh_forward(z, bias):
     """(y, y', y'') from the layer's product (z - b, z', z''); z keeps (y z', z', r) for the
     adjoint, with r = z'' - 2 y z'^2 = y'' / g."""
     out = torch.empty_like(z)
-    if kernels.usable(z):
-        kernels.tanh_forward(z, bias, out)
-        return out
     z[0] += bias
     y = torch.tanh(z[0], out=out[0])
     torch.mul(y, z[1], out=z[0])
@@ -125,9 +131,6 @@ def _tanh_adjoint(adjoint, out, z):
     With y' = g z' and y'' = g r:  dy'/dy = -2 y z',  dy''/dy = -2 (y r + y' z').
     """
     pulled = torch.empty_like(adjoint)
-    if kernels.usable(z):
-        kernels.tanh_adjoint(adjoint, out, z, pulled)
-        return pulled
     y, y_dot = out[0], out[1]
     y_slope, slope, reduced = z[0], z[1], z[2]
     a_value, a_slope, a_curvature = adjoint[0], adjoint[1], adjoint[2]

@@ -59,19 +59,41 @@ def test_parameter_gradient_passes_gradcheck(layers):
     assert torch.autograd.gradcheck(lambda p: net(p, streams), (theta,))
 
 
-def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three():
-    net, theta = perturbed_net(6, 30)
-    t = torch.linspace(0.0, 30.0, 200, dtype=torch.float64)
-    weights = torch.randn(3, 200, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+def weighted_square_grad(net, theta, t, fn=None):
+    """The gradient of a loss on all three of (x, x', x'')."""
+    fn = fn or (lambda p: net(p, net.input_streams(t)))
+    weights = torch.randn(3, t.numel(), dtype=torch.float64,
+                          generator=torch.Generator().manual_seed(1))
+    params = theta.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad((weights * fn(params) ** 2).sum(), params)
+    return grad
 
-    def grad(fn):
-        params = theta.clone().requires_grad_(True)
-        (g,) = torch.autograd.grad((weights * fn(params) ** 2).sum(), params)
-        return g
 
-    ours = grad(lambda p: net(p, net.input_streams(t)))
-    reference = grad(lambda p: autograd_derivatives(net, p, t))
+@pytest.mark.parametrize("layers, neurons, points", [(6, 30, 200), (2, 7, 1001), (1, 1, 3)])
+def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neurons, points):
+    net, theta = perturbed_net(layers, neurons)
+    t = torch.linspace(0.0, 30.0, points, dtype=torch.float64)
+    ours = weighted_square_grad(net, theta, t)
+    reference = weighted_square_grad(net, theta, t, lambda p: autograd_derivatives(net, p, t))
     assert torch.max(torch.abs(ours - reference)) < 1e-10 * max(1.0, ours.abs().max().item())
+
+
+@pytest.mark.parametrize("points", [9, 3000])
+def test_gradient_repeats_exactly_and_hardly_depends_on_the_thread_count(points):
+    net, theta = perturbed_net(6, 30)
+    t = torch.linspace(0.0, 30.0, points, dtype=torch.float64)
+    threads = torch.get_num_threads()
+    try:
+        by_threads = {}
+        for count in (1, 3):
+            torch.set_num_threads(count)
+            by_threads[count] = [weighted_square_grad(net, theta, t) for _ in range(2)]
+    finally:
+        torch.set_num_threads(threads)
+    for first, second in by_threads.values():
+        assert torch.equal(first, second)
+    one, three = by_threads[1][0], by_threads[3][0]
+    assert torch.max(torch.abs(one - three)) < 1e-12 * one.abs().max().item()
 
 
 def test_float32_network_agrees_with_float64():

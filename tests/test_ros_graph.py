@@ -77,8 +77,9 @@ def test_no_samples_lost_between_sim_and_pidoc(graph):
 
 def test_control_trajectory_has_the_documented_layout(graph):
     listener, _, _ = graph
-    control = listener.messages["/pidoc/control"][0]
-    desired = listener.messages["/pidoc/desired"][0]
+    messages = listener.wait_for(lambda m: m["/pidoc/control"] and m["/pidoc/desired"], 20,
+                                 "a control and a desired trajectory")
+    control, desired = messages["/pidoc/control"][0], messages["/pidoc/desired"][0]
     for msg in (control, desired):
         assert msg.joint_names == ["vdp"] and len(msg.points) == WINDOW
         assert seconds(msg.header.stamp) == 0.0
