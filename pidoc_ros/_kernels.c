@@ -16,12 +16,12 @@
  * Inside a block a layer's triple is a (features, 3 BLOCK) matrix, column s BLOCK + b
  * holding stream s of point b, so vector lanes run over points and any width vectorises.
  * Widths are padded with zeros to a multiple of UNIT, the rows of a register tile; padded
- * points carry a zero adjoint. Blocks are split among threads in fixed ranges and the
- * partial sums added in a fixed order, so a run repeats bit for bit at a thread count.
+ * points carry a zero adjoint. Blocks are split into one fixed range per requested thread
+ * and the partial sums added in a fixed order, so a run repeats bit for bit at a thread
+ * count, however many threads OpenMP actually grants.
  *
  * Compiled once per floating type: -DREAL=float -DSUFFIX=f32, -DREAL=double -DSUFFIX=f64.
  */
-#include <omp.h>
 #include <stdlib.h>
 #include <string.h>
 #include <tgmath.h>
@@ -310,37 +310,35 @@ static long parameter_count(const long *widths, long maps) {
     return count;
 }
 
-/* team's share of the blocks: a fixed range, so that sums go in a fixed order */
-static void block_range(long n, int team, int teams, long *start, long *stop) {
+/* chunk's share of the blocks: a fixed range, so that sums go in a fixed order */
+static void block_range(long n, int chunk, int chunks, long *start, long *stop) {
     const long blocks = (n + BLOCK - 1) / BLOCK;
-    *start = blocks * team / teams;
-    *stop = blocks * (team + 1) / teams;
+    *start = blocks * chunk / chunks;
+    *stop = blocks * (chunk + 1) / chunks;
 }
 
 static long block_size(long n, long first) { return n - first < BLOCK ? n - first : BLOCK; }
 
-/* every block forward, writing x where given, then back where adjoint is given */
+/* Every block forward, writing x where given, then back where adjoint is given. The blocks
+ * go in `chunks` fixed ranges, each with its own buffers and sums, whichever thread of
+ * however many OpenMP grants takes it. */
 static int run_blocks(const Net *net, const long *widths, const real *streams, long n,
-                      real *x, const real *adjoint, real *grad, int threads) {
+                      real *x, const real *adjoint, real *grad, int chunks) {
     const size_t bytes = work_bytes(net);
     const long size = parameter_count(widths, net->maps);
     const real output_bias = net->bias[net->maps - 1][0];
-    char *storage = aligned_alloc(64, bytes * threads);
-    real *partial = adjoint ? calloc(threads * size, sizeof(real)) : NULL;
+    char *storage = aligned_alloc(64, bytes * chunks);
+    real *partial = adjoint ? malloc(chunks * size * sizeof(real)) : NULL;
     if (storage == NULL || (adjoint != NULL && partial == NULL)) {
         free(storage);
         free(partial);
         return 0;
     }
-    int teams = 1;
-#pragma omp parallel num_threads(threads)
-    {
-        const int team = omp_get_thread_num();
-        if (team == 0)
-            teams = omp_get_num_threads();
-        Work w = work_in(net, storage + team * bytes);
+#pragma omp parallel for schedule(static) num_threads(chunks)
+    for (int chunk = 0; chunk < chunks; ++chunk) {
+        Work w = work_in(net, storage + chunk * bytes);
         long start, stop;
-        block_range(n, team, omp_get_num_threads(), &start, &stop);
+        block_range(n, chunk, chunks, &start, &stop);
         for (long first = start * BLOCK; first < stop * BLOCK; first += BLOCK) {
             const long count = block_size(n, first);
             block_forward(net, streams, n, first, count, &w);
@@ -351,12 +349,12 @@ static int run_blocks(const Net *net, const long *widths, const real *streams, l
                 block_backward(net, adjoint, n, first, count, &w);
         }
         if (adjoint != NULL)
-            gather_grad(net, widths, &w, partial + team * size);
+            gather_grad(net, widths, &w, partial + chunk * size);
     }
     for (long i = 0; adjoint != NULL && i < size; ++i) {
         real sum = 0;
-        for (int team = 0; team < teams; ++team)
-            sum += partial[team * size + i];
+        for (int chunk = 0; chunk < chunks; ++chunk)
+            sum += partial[chunk * size + i];
         grad[i] = sum;
     }
     free(storage);
@@ -366,7 +364,7 @@ static int run_blocks(const Net *net, const long *widths, const real *streams, l
 
 /* The one entry point: with x, the network's (x, x', x'') at the input streams (3, n) into
  * x (3, n); with adjoint (3, n), the gradient in theta of sum(adjoint * x) into grad. Either
- * may be NULL. 0 when out of memory. */
+ * may be NULL. `threads` also fixes the order of the sums. 0 when out of memory. */
 int PUBLIC(network)(const real *theta, const long *widths, long maps, const real *streams,
                     long n, real *x, const real *adjoint, real *grad, int threads) {
     Net net;

@@ -42,39 +42,19 @@ def _cpu_identity() -> str:
         return platform.processor()
 
 
+class _Unavailable(Exception):
+    pass
+
+
 @functools.cache
 def _library() -> ctypes.CDLL | None:
     if os.environ.get("PIDOC_KERNELS", "fused") == "torch":
         return None
-    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        log.info("no C compiler: the network uses plain tensor operations")
+    try:
+        library = ctypes.CDLL(str(_built_library()))
+    except (_Unavailable, OSError, subprocess.SubprocessError) as error:
+        log.warning("the network kernel is unavailable, using tensor operations: %s", error)
         return None
-    source = resources.files("pidoc_ros").joinpath("_kernels.c").read_bytes()
-    key = hashlib.sha256(b"\0".join([source, " ".join([compiler, *COMPILE, *LINK]).encode(),
-                                     repr(sorted(TYPES.values())).encode(),
-                                     platform.machine().encode(),
-                                     _cpu_identity().encode()])).hexdigest()[:16]
-    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pidoc_ros"
-    path = cache / f"kernels-{key}.so"
-    if not path.exists():
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            (Path(tmp) / "kernels.c").write_bytes(source)
-            built = Path(tmp) / "kernels.so"
-            objects = [f"{suffix}.o" for _, suffix in TYPES.values()]
-            steps = [[compiler, *COMPILE, f"-DREAL={real}", f"-DSUFFIX={suffix}", "kernels.c",
-                      "-o", f"{suffix}.o"] for real, suffix in TYPES.values()]
-            for step in [*steps, [compiler, *LINK, *objects, "-o", built.name, "-lm"]]:
-                done = subprocess.run(step, cwd=tmp, capture_output=True, text=True, timeout=120)
-                if done.returncode != 0:
-                    break
-            if done.returncode != 0:
-                log.warning("fused kernels failed to build, using tensor operations: %s",
-                            done.stderr.strip()[-500:])
-                return None
-            os.replace(built, path)               # whole or not at all, for parallel builds
-    library = ctypes.CDLL(str(path))
     for _, suffix in TYPES.values():
         entry = getattr(library, f"network_{suffix}")
         entry.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
@@ -82,6 +62,35 @@ def _library() -> ctypes.CDLL | None:
                           ctypes.c_int]
         entry.restype = ctypes.c_int
     return library
+
+
+def _built_library() -> Path:
+    """The library for this source, compiler and CPU, built into the cache if not there."""
+    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        raise _Unavailable("no C compiler")
+    version = subprocess.run([compiler, "--version"], capture_output=True, text=True,
+                             timeout=30).stdout
+    source = resources.files("pidoc_ros").joinpath("_kernels.c").read_bytes()
+    settings = "\0".join([version, compiler, *COMPILE, *LINK, repr(sorted(TYPES.values())),
+                          platform.machine(), _cpu_identity()])
+    key = hashlib.sha256(source + b"\0" + settings.encode()).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pidoc_ros"
+    path = cache / f"kernels-{key}.so"
+    if path.exists():
+        return path
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        (Path(tmp) / "kernels.c").write_bytes(source)
+        objects = [f"{suffix}.o" for _, suffix in TYPES.values()]
+        steps = [[compiler, *COMPILE, f"-DREAL={real}", f"-DSUFFIX={suffix}", "kernels.c",
+                  "-o", f"{suffix}.o"] for real, suffix in TYPES.values()]
+        for step in [*steps, [compiler, *LINK, *objects, "-o", "kernels.so", "-lm"]]:
+            done = subprocess.run(step, cwd=tmp, capture_output=True, text=True, timeout=120)
+            if done.returncode != 0:
+                raise _Unavailable(f"the build failed: {done.stderr.strip()[-500:]}")
+        os.replace(Path(tmp) / "kernels.so", path)    # whole or not at all, for parallel builds
+    return path
 
 
 def usable(tensor: torch.Tensor) -> bool:

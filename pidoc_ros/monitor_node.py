@@ -60,7 +60,7 @@ class PidocMonitor(Node):
         self.create_subscription(JointTrajectory, "/pidoc/desired", self._on_desired,
                                  RESULT_READER_QOS)
         output_dir = self.get_parameter("output_dir").value
-        self._writer = _ReportWriter(Path(output_dir)) if output_dir else None
+        self._writer = _ReportWriter(Path(output_dir), self.get_logger()) if output_dir else None
 
     def _on_sample(self, msg: JointState) -> None:
         t = seconds(msg.header.stamp)
@@ -127,7 +127,7 @@ class PidocMonitor(Node):
             self._writer.submit(self.reports - 1, {
                 "window_start_s": start, "amplitude": amplitude, "control": control_metrics,
                 "free_plant": plant_metrics},
-                (t, control, plant_t, plant, amplitude))
+                (t, control, plant, amplitude))
 
     @staticmethod
     def _grade(metrics: dict, amplitude: float, values: dict) -> tuple[str, str]:
@@ -141,11 +141,13 @@ class PidocMonitor(Node):
 
 
 class _ReportWriter:
-    """Writes window reports from its own thread, each figure on its own Figure object."""
+    """Writes window reports from its own thread, each figure on its own Figure object. A
+    report that cannot be written is logged and counted; the node's exit code says so."""
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: Path, logger):
         directory.mkdir(parents=True, exist_ok=True)
-        self._directory = directory
+        self._directory, self._logger = directory, logger
+        self.failures = 0
         self._queue: queue.Queue = queue.Queue()
         self._thread = threading.Thread(target=self._run, name="pidoc-monitor-writer",
                                         daemon=True)
@@ -155,28 +157,41 @@ class _ReportWriter:
         self._queue.put((number, report, arrays))
 
     def close(self, timeout: float = 30.0) -> bool:
+        """Finish what is queued; True if all of it was written in time."""
         self._queue.put(None)
         self._thread.join(timeout)
-        return not self._thread.is_alive()
+        return not self._thread.is_alive() and self.failures == 0
 
     def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            try:
+                self._write(*item)
+            except Exception as error:             # a full disk must not stop later reports
+                self.failures += 1
+                self._logger.error(f"window {item[0]}: report not written: "
+                                   f"{type(error).__name__}: {error}")
+
+    def _write(self, number: int, report: dict, arrays) -> None:
         from .plotting import plot_trajectory
 
-        while (item := self._queue.get()) is not None:
-            number, report, (t, control, plant_t, plant, amplitude) = item
-            stem = self._directory / f"window_{number:04d}"
-            _write_whole(stem.with_suffix(".json"),
-                         lambda path: path.write_text(json.dumps(report, indent=2) + "\n"))
-            _write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
-                path, t, control, plant[0], plant[1], amplitude,
-                title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
+        t, control, plant, amplitude = arrays
+        stem = self._directory / f"window_{number:04d}"
+        _write_whole(stem.with_suffix(".json"),
+                     lambda path: path.write_text(json.dumps(report, indent=2) + "\n"))
+        _write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
+            path, t, control, plant[0], plant[1], amplitude,
+            title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
 
 
 def _write_whole(path: Path, write) -> None:
-    """Whoever watches the directory sees a file whole or not at all."""
-    partial = path.with_suffix(".partial" + path.suffix)
-    write(partial)
-    os.replace(partial, path)
+    """Whoever watches the directory sees a file whole or not at all (the partial one is
+    hidden, so that window_*.png never matches it)."""
+    partial = path.with_name(f".{path.name}")
+    try:
+        write(partial)
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 def main(args=None) -> int:

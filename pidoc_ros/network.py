@@ -71,8 +71,8 @@ class TrajectoryNet:
 class _TaylorMlp(torch.autograd.Function):
     @staticmethod
     def forward(ctx, theta, net, streams):
-        ctx.net, ctx.theta, ctx.streams = net, theta, streams
-        ctx.fused = kernels.usable(theta)
+        ctx.save_for_backward(theta, streams)          # refuses a theta changed in place since
+        ctx.net, ctx.fused = net, kernels.usable(theta)
         if ctx.fused:
             return kernels.network_forward(theta, net.widths, streams)
         params = net.unflatten(theta)
@@ -92,11 +92,11 @@ class _TaylorMlp(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_out):
+        theta, streams = ctx.saved_tensors
         if ctx.fused:
-            return kernels.network_backward(ctx.theta, ctx.net.widths, ctx.streams,
-                                            grad_out), None, None
-        theta_grad = torch.empty_like(ctx.theta)
-        params = ctx.net.unflatten(ctx.theta)
+            return kernels.network_backward(theta, ctx.net.widths, streams, grad_out), None, None
+        theta_grad = torch.empty_like(theta)
+        params = ctx.net.unflatten(theta)
         grads = ctx.net.unflatten(theta_grad)
         adjoint = grad_out.to(theta_grad.dtype)[..., None]
         ones = torch.ones(adjoint.shape[1], dtype=theta_grad.dtype)

@@ -39,7 +39,8 @@ def _one_of(options):
 
 PARAMETERS = [
     ParamSpec("amplitude", 2.0, "Lam of the desired trajectory x_D = Lam sin t", lower=0.0),
-    ParamSpec("lam", 1.0, "weight of MSE_D; .inf = MSE_D alone, 0 = none", lower=0.0),
+    ParamSpec("lam", 1.0, "weight of MSE_D; .inf = MSE_D alone, 0 = none", lower=0.0,
+              allow_inf=True),
     ParamSpec("layers", 6, "hidden tanh layers (from the next window)", lower=1),
     ParamSpec("neurons", 30, "neurons per hidden layer (from the next window)", lower=1),
     ParamSpec("window", 3000, "samples per training window", lower=2),
@@ -149,9 +150,10 @@ class PidocNode(Node):
 
     def _status(self) -> None:
         worker, windower, last = self._worker, self._windower, self._last
+        training, progress = worker.training()
         dropped = sum(windower.dropped.values())
         values = {
-            "state": "training" if worker.training else "buffering",
+            "state": "training" if training else "buffering",
             "buffered": windower.buffered,
             "windows_filled": windower.windows,
             "windows_published": self._published,
@@ -161,11 +163,11 @@ class PidocNode(Node):
             **{f"dropped_{reason}": count for reason, count in sorted(windower.dropped.items())},
             "buffer_restarts": windower.restarts,
         }
-        if worker.training and worker.progress:
-            iteration, loss = worker.progress
-            values.update(training_window=worker.training.window.index,
+        if progress is not None:
+            iteration, loss = progress
+            values.update(training_window=training.window.index,
                           training_iteration=iteration, training_loss=loss)
-            self.get_logger().info(f"window {worker.training.window.index}: iteration "
+            self.get_logger().info(f"window {training.window.index}: iteration "
                                    f"{iteration}, loss {loss:.6g}", throttle_duration_sec=5.0)
         level, message = "OK", values["state"]
         if last is not None:

@@ -49,6 +49,14 @@ class ParamSpec:
     upper: float | None = None
     read_only: bool = False
     check: Callable[[Any], str | None] | None = None
+    allow_inf: bool = False          # a range up to inf admits inf itself; most must not
+
+    def problem(self, value) -> str | None:
+        """Why `value` is refused, beyond what the declared range says; None if it is fine."""
+        if self.lower is not None and isinstance(value, float) and math.isinf(value) \
+                and not self.allow_inf:
+            return f"must be finite (got {value})"
+        return self.check(value) if self.check is not None else None
 
     def descriptor(self) -> ParameterDescriptor:
         descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
@@ -79,8 +87,8 @@ def declare_parameters(node: Node, specs: list[ParamSpec],
         proposed = {p.name: p.value for p in params}
         for name, value in proposed.items():
             spec = by_name.get(name)
-            if spec is not None and spec.check is not None:
-                reason = spec.check(value)
+            if spec is not None:
+                reason = spec.problem(value)
                 if reason:
                     return SetParametersResult(successful=False, reason=f"{name}: {reason}")
         if check_all is not None:

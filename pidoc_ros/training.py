@@ -157,10 +157,10 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
 
 @functools.cache
 def _keep_large_allocations_on_the_heap() -> None:
-    """An evaluation on the tensor-op path allocates ~20 MB of 1 MB temporaries (the kernel,
-    a megabyte of buffers per thread). glibc maps blocks that large afresh and unmaps them on
-    release, which cost that path thousands of page faults per evaluation: half the time of a
-    training run. Served from the heap and kept, they are reused warm."""
+    """glibc maps blocks of a megabyte or more afresh and unmaps them on release. An
+    evaluation on the tensor-op path allocates ~20 MB of such temporaries, which cost
+    thousands of page faults per evaluation, half the time of a training run; the kernel's
+    per-thread buffers are that size too. Served from the heap and kept, they are reused warm."""
     try:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:                      # not glibc: nothing to tune

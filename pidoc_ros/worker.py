@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from .config import PidocConfig
-from .training import PidocProblem, TrainResult, TrainingDiverged, train
+from .training import PidocProblem, TrainResult, train
 from .windowing import Window
 
 
@@ -55,14 +55,15 @@ class TrainingWorker:
         self._thread = threading.Thread(target=self._run, name="pidoc-training", daemon=True)
         self._thread.start()
 
-    @property
-    def training(self) -> Job | None:
-        return self._current
+    def training(self) -> tuple[Job | None, tuple[int, float] | None]:
+        """The run in progress, if any, and its latest (iteration, loss), read together."""
+        with self._wakeup:
+            return self._current, self.progress if self._current is not None else None
 
     def submit(self, job: Job) -> None:
         with self._wakeup:
             if self._current is None:
-                self._current = job
+                self._start(job)
             else:
                 self.skipped += self._next is not None
                 self._next = job
@@ -93,12 +94,19 @@ class TrainingWorker:
                 if self._stopping:
                     return
                 job = self._current
-                self._cancel.clear()
-                self.progress = None
             outcome = self._train(job)
             with self._wakeup:
                 self.outcomes.put(outcome)
-                self._current, self._next = self._next, None
+                self._current = None
+                if self._next is not None:
+                    self._start(self._next)
+                    self._next = None
+
+    def _start(self, job: Job) -> None:
+        """Make `job` the current run (under the lock); a cancel from now on is its own."""
+        self._current = job
+        self._cancel.clear()
+        self.progress = None
 
     def _train(self, job: Job) -> Outcome:
         started = time.monotonic()
@@ -109,11 +117,11 @@ class TrainingWorker:
             problem = PidocProblem(cfg, window.t, window.x, job.x_initial)
             result = train(problem, theta0=theta0, cancel=self._cancel,
                            progress=lambda i, loss: setattr(self, "progress", (i, loss)))
-        except (TrainingDiverged, ValueError, RuntimeError) as error:
+            trajectory = None if result.cancelled else problem.trajectory(result.theta)
+        except Exception as error:         # whatever a window does, the next one still trains
             return Outcome(job, None, None, f"{type(error).__name__}: {error}", started,
                            time.monotonic())
         if result.cancelled:
             return Outcome(job, result, None, "cancelled", started, time.monotonic())
         self._warm = (shape, result.theta)
-        return Outcome(job, result, problem.trajectory(result.theta), None, started,
-                       time.monotonic())
+        return Outcome(job, result, trajectory, None, started, time.monotonic())

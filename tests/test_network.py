@@ -8,15 +8,25 @@ from pidoc_ros import kernels
 from pidoc_ros.network import TrajectoryNet
 
 
-@pytest.fixture(autouse=True, params=["fused", "tensor"])
-def layer_kernels(request, monkeypatch):
-    """Every test here runs on the fused CPU kernels and on plain tensor operations."""
-    if request.param == "fused":
-        if kernels._library() is None:
-            pytest.skip("no C compiler for the fused kernels")
-    else:
+def fused_available():
+    if kernels._library() is None:
+        pytest.skip("no C compiler for the network kernel")
+
+
+@pytest.fixture(params=["kernel", "tensor"])
+def network_path(request, monkeypatch):
+    """The test runs on the C kernel (and checks that it did) and on tensor operations."""
+    if request.param == "tensor":
         monkeypatch.setattr(kernels, "usable", lambda tensor: False)
-    return request.param
+        yield request.param
+        return
+    fused_available()
+    calls = []
+    real_forward = kernels.network_forward
+    monkeypatch.setattr(kernels, "network_forward",
+                        lambda *args: calls.append(args) or real_forward(*args))
+    yield request.param
+    assert calls, "the network never ran on the kernel"
 
 
 def autograd_derivatives(net, theta, t):
@@ -43,7 +53,7 @@ def perturbed_net(layers, neurons, seed=0):
 
 
 @pytest.mark.parametrize("layers, neurons", [(1, 7), (3, 5), (6, 30)])
-def test_derivatives_match_nested_autograd(layers, neurons):
+def test_derivatives_match_nested_autograd(layers, neurons, network_path):
     net, theta = perturbed_net(layers, neurons)
     t = torch.linspace(0.0, 30.0, 301, dtype=torch.float64)
     ours = net(theta, net.input_streams(t))
@@ -52,7 +62,7 @@ def test_derivatives_match_nested_autograd(layers, neurons):
 
 
 @pytest.mark.parametrize("layers", [1, 2, 4])
-def test_parameter_gradient_passes_gradcheck(layers):
+def test_parameter_gradient_passes_gradcheck(layers, network_path):
     net, theta = perturbed_net(layers, 4, seed=layers)
     streams = net.input_streams(torch.linspace(0.0, 30.0, 9, dtype=torch.float64))
     theta.requires_grad_(True)
@@ -69,8 +79,9 @@ def weighted_square_grad(net, theta, t, fn=None):
     return grad
 
 
-@pytest.mark.parametrize("layers, neurons, points", [(6, 30, 200), (2, 7, 1001), (1, 1, 3)])
-def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neurons, points):
+@pytest.mark.parametrize("layers, neurons, points",
+                         [(6, 30, 200), (2, 7, 1001), (1, 1, 3), (2, 12, 256), (3, 6, 128)])
+def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neurons, points, network_path):
     net, theta = perturbed_net(layers, neurons)
     t = torch.linspace(0.0, 30.0, points, dtype=torch.float64)
     ours = weighted_square_grad(net, theta, t)
@@ -79,7 +90,7 @@ def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neur
 
 
 @pytest.mark.parametrize("points", [9, 3000])
-def test_gradient_repeats_exactly_and_hardly_depends_on_the_thread_count(points):
+def test_gradient_repeats_exactly_and_hardly_depends_on_the_thread_count(points, network_path):
     net, theta = perturbed_net(6, 30)
     t = torch.linspace(0.0, 30.0, points, dtype=torch.float64)
     threads = torch.get_num_threads()
@@ -96,7 +107,7 @@ def test_gradient_repeats_exactly_and_hardly_depends_on_the_thread_count(points)
     assert torch.max(torch.abs(one - three)) < 1e-12 * one.abs().max().item()
 
 
-def test_float32_network_agrees_with_float64():
+def test_float32_network_agrees_with_float64(network_path):
     net32 = TrajectoryNet(6, 30, 0.0, 30.0, "float32")
     net64 = TrajectoryNet(6, 30, 0.0, 30.0, "float64")
     t = torch.linspace(0.0, 30.0, 3000, dtype=torch.float64)
@@ -121,18 +132,25 @@ def test_initialisation_is_seeded_truncated_xavier_with_zero_biases():
             assert weight.std().item() == pytest.approx(0.88 * std, rel=0.1)
 
 
-def test_both_kernels_give_the_same_network():
-    net = TrajectoryNet(6, 30, 0.0, 30.0, "float64")
-    theta = net.initial_parameters(2)
-    streams = net.input_streams(torch.linspace(0.0, 30.0, 500, dtype=torch.float64))
-    fused = net(theta, streams)
-    original = kernels.usable
-    try:
-        kernels.usable = lambda tensor: False
-        tensor_ops = net(theta, streams)
-    finally:
-        kernels.usable = original
-    assert torch.max(torch.abs(fused - tensor_ops)) < 1e-12
+def test_the_kernel_and_tensor_operations_give_the_same_network_and_gradient(monkeypatch):
+    fused_available()
+    net, theta = perturbed_net(6, 30, seed=2)
+    t = torch.linspace(0.0, 30.0, 500, dtype=torch.float64)
+    fused = net(theta, net.input_streams(t)), weighted_square_grad(net, theta, t)
+    monkeypatch.setattr(kernels, "usable", lambda tensor: False)
+    tensor_ops = net(theta, net.input_streams(t)), weighted_square_grad(net, theta, t)
+    for ours, theirs in zip(fused, tensor_ops):
+        assert torch.max(torch.abs(ours - theirs)) < 1e-12 * max(1.0, theirs.abs().max().item())
+
+
+def test_float32_gradient_agrees_with_float64(network_path):
+    net64, theta = perturbed_net(6, 30)
+    net32 = TrajectoryNet(6, 30, 0.0, 30.0, "float32")
+    t = torch.linspace(0.0, 30.0, 3000, dtype=torch.float64)
+    grad32 = weighted_square_grad(net32, theta.float(), t)
+    grad64 = weighted_square_grad(net64, theta, t)
+    assert grad32.dtype == torch.float32
+    assert torch.linalg.norm(grad32.double() - grad64) < 1e-5 * torch.linalg.norm(grad64)
 
 
 def test_time_span_must_be_increasing():

@@ -13,7 +13,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.messages import seconds
-from pidoc_ros.ros_common import CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
+from pidoc_ros.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,
+                                  RESULT_READER_QOS, SAMPLE_QOS)
 from rosgraph import Listener, start_node, statuses, stop
 from sim_node.vdp import simulate
 
@@ -28,8 +29,8 @@ def graph(tmp_path_factory):
     output_dir = tmp_path_factory.mktemp("monitor")
     listener = Listener()
     for msg_type, topic, qos in [(JointState, "/vdp/charge", SAMPLE_QOS), (Clock, "/clock", CLOCK_QOS),
-                                 (JointTrajectory, "/pidoc/control", LATCHED_QOS),
-                                 (JointTrajectory, "/pidoc/desired", LATCHED_QOS),
+                                 (JointTrajectory, "/pidoc/control", RESULT_READER_QOS),
+                                 (JointTrajectory, "/pidoc/desired", RESULT_READER_QOS),
                                  (DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)]:
         listener.subscribe(msg_type, topic, qos)
     processes = {
@@ -160,6 +161,9 @@ def set_parameter(listener, node_name, name, value):
     ("pidoc", "amplitude", 0.0, "amplitude must be a finite number > 0 (got 0.0)"),
     ("pidoc", "threads", 4, "read-only"),
     ("vdp_sim", "mu", -0.5, "out of range"),
+    ("vdp_sim", "mu", math.nan, "out of range"),
+    ("vdp_sim", "real_time_factor", math.inf, "real_time_factor: must be finite (got inf)"),
+    ("pidoc", "lam", math.nan, "out of range"),
     ("vdp_sim", "dt", 0.02, "read-only"),
     ("pidoc_monitor", "rmse_warn", 5.0, "rmse_warn must be <= rmse_error"),
 ])

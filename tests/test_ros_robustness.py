@@ -110,6 +110,7 @@ def test_a_training_run_can_be_cancelled(listener):
 @pytest.mark.parametrize("node, params, reason", [
     ("vdp_sim", {"mu": -1.0}, "mu out of range"),
     ("vdp_sim", {"dt": 0.0}, "dt: must be > 0 (got 0.0)"),
+    ("vdp_sim", {"noise": ".inf"}, "noise: must be finite (got inf)"),
     ("pidoc", {"window": 1}, "window out of range"),
     ("pidoc", {"reduction": "max"}, "reduction: must be one of sum, mean (got 'max')"),
     ("pidoc_monitor", {"rmse_warn": 2.0, "rmse_error": 1.0}, "rmse_warn must be <= rmse_error"),

@@ -1,0 +1,95 @@
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from pidoc_ros import worker as worker_module
+from pidoc_ros.config import PidocConfig
+from pidoc_ros.windowing import Window
+from pidoc_ros.worker import Job, TrainingWorker
+from sim_node.vdp import simulate
+
+SMALL = PidocConfig(layers=1, neurons=6, max_iter=30)
+BENCHMARK = PidocConfig()
+
+
+def job(index, cfg=SMALL, points=200, warm_start=False):
+    t, x, v = simulate(cfg.mu, cfg.x0, cfg.v0, np.linspace(0.0, 10.0, points))
+    return Job(Window(index, t, x, v), cfg, cfg.x0, warm_start, time.monotonic())
+
+
+def outcome(worker, timeout=60.0):
+    return worker.outcomes.get(timeout=timeout)
+
+
+@pytest.fixture
+def worker():
+    training = TrainingWorker()
+    yield training
+    assert training.close()
+
+
+def test_a_window_trains_and_comes_back_with_its_trajectory(worker):
+    assert worker.training() == (None, None)
+    worker.submit(job(0))
+    done = outcome(worker)
+    assert done.error is None and done.job.window.index == 0
+    assert done.result.iterations == 30
+    assert done.trajectory.shape == (3, 200) and np.all(np.isfinite(done.trajectory))
+    assert done.finished_at >= done.started_at
+    assert worker.training() == (None, None)
+
+
+def test_only_the_newest_waiting_window_trains(worker, monkeypatch):
+    release, real_train = threading.Event(), worker_module.train
+
+    def held_train(*args, **kwargs):
+        release.wait(30)
+        return real_train(*args, **kwargs)
+    monkeypatch.setattr(worker_module, "train", held_train)
+    for index in range(4):
+        worker.submit(job(index))
+    assert worker.training()[0].window.index == 0
+    assert worker.skipped == 2
+    release.set()
+    assert [outcome(worker).job.window.index for _ in range(2)] == [0, 3]
+    assert worker.outcomes.empty()
+
+
+def test_a_cancel_right_after_submit_stops_that_run(worker):
+    worker.submit(job(0, BENCHMARK, points=3000))       # many seconds if not cancelled
+    assert worker.cancel_current()
+    done = outcome(worker, timeout=20)
+    assert done.error == "cancelled" and done.trajectory is None
+    assert done.result.iterations < 100
+    assert not worker.cancel_current()
+
+
+def test_any_error_in_a_window_is_reported_and_the_next_one_trains(worker, monkeypatch):
+    real_train = worker_module.train
+    calls = []
+
+    def failing_once(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise MemoryError("out of memory for the network kernel's buffers")
+        return real_train(*args, **kwargs)
+    monkeypatch.setattr(worker_module, "train", failing_once)
+    worker.submit(job(0))
+    failed = outcome(worker)
+    assert failed.error == "MemoryError: out of memory for the network kernel's buffers"
+    assert failed.result is None and failed.trajectory is None
+    worker.submit(job(1))
+    assert outcome(worker).error is None
+
+
+def test_a_warm_start_begins_from_the_previous_windows_weights(worker):
+    worker.submit(job(0))
+    first = outcome(worker)
+    worker.submit(job(1, warm_start=True))
+    warm = outcome(worker)
+    worker.submit(job(2, warm_start=False))
+    cold = outcome(worker)
+    assert warm.result.loss_history[0] < 0.5 * first.result.loss_history[0]
+    assert cold.result.loss_history[0] == pytest.approx(first.result.loss_history[0])
