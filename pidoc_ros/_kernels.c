@@ -36,8 +36,9 @@ typedef real vec __attribute__((vector_size(VECTOR_BYTES)));
 #define LANES ((long)(VECTOR_BYTES / sizeof(real)))
 
 #define UNIT 6            /* rows of a register tile; widths are padded to a multiple */
-#define TILE_VECTORS 4    /* vectors of columns in a product tile: 6 x 4 accumulators */
-#define GRAD_DEPTH 3      /* inputs in a weight-gradient tile: 6 x 3 accumulators */
+/* tiles sized to the vector registers: 32 with AVX-512, 16 without */
+#define TILE_VECTORS (VECTOR_BYTES == 64 ? 4 : 2)  /* product tile: 6 x 4 or 6 x 2 vectors */
+#define GRAD_DEPTH (VECTOR_BYTES == 64 ? 3 : 2)    /* weight-gradient tile: 6 x 3 or 6 x 2 */
 #define BLOCK 128         /* points per block */
 #define COLUMNS (3 * BLOCK)
 _Static_assert(COLUMNS % (TILE_VECTORS * VECTOR_BYTES / sizeof(real)) == 0, "tile columns");
