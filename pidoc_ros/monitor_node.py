@@ -10,7 +10,6 @@ from __future__ import annotations
 import bisect
 import json
 import math
-import os
 import queue
 import sys
 import threading
@@ -22,6 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from .files import write_whole
 from .messages import seconds, trajectory_arrays
 from .metrics import trajectory_metrics
 from .ros_common import (DIAGNOSTICS_QOS, EXIT_FAILED, EXIT_OK, RESULT_READER_QOS, SAMPLE_QOS,
@@ -176,22 +176,11 @@ class _ReportWriter:
 
         t, control, plant, amplitude = arrays
         stem = self._directory / f"window_{number:04d}"
-        _write_whole(stem.with_suffix(".json"),
+        write_whole(stem.with_suffix(".json"),
                      lambda path: path.write_text(json.dumps(report, indent=2) + "\n"))
-        _write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
+        write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
             path, t, control, plant[0], plant[1], amplitude,
             title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
-
-
-def _write_whole(path: Path, write) -> None:
-    """Whoever watches the directory sees a file whole or not at all (the partial one is
-    hidden, so that window_*.png never matches it)."""
-    partial = path.with_name(f".{path.name}")
-    try:
-        write(partial)
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
 
 
 def main(args=None) -> int:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from .config import DTYPES, REDUCTIONS, ConfigError, PidocConfig
 from .experiments import EXPERIMENTS, experiment_configs
+from .files import write_whole
 
 EXIT_OK, EXIT_FAILED = 0, 1
 
@@ -45,10 +46,8 @@ def execute(cfg_fields: dict, runs_dir: str) -> dict:
     cfg = PidocConfig(**cfg_fields)
     stem = Path(runs_dir) / run_key(cfg)
     run = run_offline(cfg)
-    run.write_arrays(f"{stem}.partial.npz")
-    run.write_json(f"{stem}.partial.json")
-    os.replace(f"{stem}.partial.npz", f"{stem}.npz")
-    os.replace(f"{stem}.partial.json", f"{stem}.json")
+    write_whole(f"{stem}.npz", run.write_arrays)
+    write_whole(f"{stem}.json", run.write_json)        # last: a result counts once this exists
     return run.summary()
 
 
