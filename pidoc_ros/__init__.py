@@ -1,7 +1,14 @@
 """PIDOC for ROS 2: a physics-informed network whose output is the controlled trajectory.
 
-The numeric core (config, network, loss, training, metrics, offline) imports no rclpy; the
-nodes in `pidoc_node` and `monitor_node` only wrap it.
+The folders are the layers; each imports only the ones below it (tests/test_layering.py):
+
+    cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-echo
+    ros      the graph contract and the nodes pidoc and pidoc_monitor (rclpy lives here)
+    online   windows of a sample stream, training beside an executor      (no rclpy)
+    paper    the paper's experiments, sweep, report and figures           (no rclpy)
+    core     settings, plant model, network and kernel, loss, training, metrics (no rclpy)
+
+`sim_node` (the simulator node) builds on `core` and `ros`; nothing here imports it.
 """
 
 import os

@@ -57,15 +57,17 @@ def peer_evaluation(peer):
 
 
 def our_evaluation():
-    from pidoc_ros.config import PidocConfig
-    from pidoc_ros.training import PidocProblem
-    from sim_node.vdp import simulate
+    """Ours at the seeded initial weights, and which path computes the network ("c" or
+    "torch": the tensor-op fallback is ~3x slower, so a figure without it means little)."""
+    from pidoc_ros.core.config import PidocConfig
+    from pidoc_ros.core.plant import simulate
+    from pidoc_ros.core.training import PidocProblem
 
     cfg = PidocConfig()
     t, x, _ = simulate(cfg.mu, cfg.x0, cfg.v0)
     problem = PidocProblem(cfg, t, x, x_initial=cfg.x0)
     theta = problem.net.initial_parameters(cfg.seed).double().numpy()
-    return lambda: problem.loss_and_grad(theta)
+    return (lambda: problem.loss_and_grad(theta)), problem.net.kernel
 
 
 def time_evaluations(contenders: dict, rounds: int, per_round: int) -> dict[str, list[float]]:
@@ -88,7 +90,7 @@ def training_run(command: list[str], json_path: Path) -> dict:
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - start
     result = json.loads(json_path.read_text())
-    if "metrics" in result:                       # ours: DESIGN.md's result format
+    if "metrics" in result:                       # ours: the result format of pidoc-train
         figures = (result["final_loss"], result["metrics"]["radius_mean"],
                    result["metrics"]["rmse_x"], result["evaluations"], result["train_time_s"])
     else:                                         # the peer's own format
@@ -104,7 +106,7 @@ def end_to_end(peer_path: Path, runs: int, threads: int) -> dict[str, list[dict]
     with tempfile.TemporaryDirectory() as tmp:
         ours_json, peer_json = Path(tmp, "ours.json"), Path(tmp, "peer.json")
         commands = {
-            "ours": [sys.executable, "-m", "pidoc_ros.train_cli", "--quiet", "--threads",
+            "ours": [sys.executable, "-m", "pidoc_ros.cli.train", "--quiet", "--threads",
                      str(threads), "--json", str(ours_json)],
             "peer": [sys.executable, str(peer_path), "--threads", str(threads), "--bench-evals",
                      "0", "--json", str(peer_json)],
@@ -142,8 +144,10 @@ def plot(path: Path, evaluation: dict, runs: dict) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--peer", type=Path, default=DEFAULT_PEER, help="the peer's script")
-    parser.add_argument("--threads", type=int, default=os.cpu_count(), help="torch threads, both")
-    parser.add_argument("--rounds", type=int, default=6, help="alternations of the evaluation timing")
+    parser.add_argument("--threads", type=int, default=os.cpu_count(),
+                        help="torch threads, both")
+    parser.add_argument("--rounds", type=int, default=6,
+                        help="alternations of the evaluation timing")
     parser.add_argument("--evals", type=int, default=20, help="evaluations per round")
     parser.add_argument("--end-to-end", type=int, default=1, metavar="N",
                         help="whole training runs of each (0: none)")
@@ -157,11 +161,13 @@ def main(argv=None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     print(f"loss+gradient evaluation, benchmark 6x30 on 3000 points, {args.threads} threads, "
           f"{args.rounds} x {args.evals} each, alternating:")
-    times = time_evaluations({"ours": our_evaluation(), "peer": peer_evaluation(load_peer(args.peer))},
+    ours, kernel = our_evaluation()
+    times = time_evaluations({"ours": ours, "peer": peer_evaluation(load_peer(args.peer))},
                              args.rounds, args.evals)
     medians = {name: statistics.median(values) for name, values in times.items()}
     for name, value in medians.items():
-        print(f"  {name:5s} {1e3 * value:7.2f} ms (min {1e3 * min(times[name]):.2f} ms)")
+        path = f" ({kernel} path)" if name == "ours" else ""
+        print(f"  {name:5s} {1e3 * value:7.2f} ms (min {1e3 * min(times[name]):.2f} ms){path}")
     ratio = medians["peer"] / medians["ours"]
     print(f"  ratio peer / ours: {ratio:.2f}x")
 
@@ -177,8 +183,8 @@ def main(argv=None) -> int:
         plot(args.plot, medians, runs)
         print(f"figure: {args.plot}")
     if args.json:
-        args.json.write_text(json.dumps({"evaluation_s": medians, "ratio": ratio, "runs": runs},
-                                        indent=2))
+        args.json.write_text(json.dumps({"evaluation_s": medians, "ratio": ratio,
+                                         "kernel": kernel, "runs": runs}, indent=2))
     return 0
 
 

@@ -2,7 +2,7 @@
 """The multi-node demo; the same as `pidoc-demo` (run it with the venv's python)."""
 import sys
 
-from pidoc_ros.demo import main
+from pidoc_ros.cli.demo import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,8 +1,8 @@
 """`vdp_sim`: the van der Pol circuit as a ROS 2 node.
 
-Steps the plant by `dt` of simulated time, paced by `real_time_factor`, and publishes
-/clock and one /vdp/charge sample per step; applies the latest /vdp/force (zero-order
-hold, back to 0 when none has come for `force_timeout`).
+Steps the plant by `dt` of simulated time, paced by `real_time_factor`, and publishes one
+vdp/charge sample per step and the simulated time on /clock; applies the latest vdp/force
+(zero-order hold, back to 0 when none has come for `force_timeout`).
 """
 from __future__ import annotations
 
@@ -17,11 +17,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from pidoc_ros.messages import JOINT, to_time
-from pidoc_ros.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, SAMPLE_QOS, ParamSpec,
-                                  declare_parameters, diagnostic_array, diagnostic_status,
-                                  parameter_values, run_node, steady_timer)
-from sim_node.vdp import VdpStepper, add_relative_noise
+from pidoc_ros.core.plant import add_relative_noise
+from pidoc_ros.ros import graph, tables
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
+from pidoc_ros.ros.messages import to_time
+from pidoc_ros.ros.parameters import declare_parameters, parameter_values
+from pidoc_ros.ros.runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
+from sim_node.vdp import VdpStepper
 
 TICK_S = 0.01               # how often the executor hands the stepping loop a slice of time
 SLICE_S = 0.008             # wall time one slice may take before other callbacks get their turn
@@ -29,41 +31,15 @@ REPORT_PERIOD_S = 5.0
 STATUS_PERIOD_S = 1.0
 
 
-def _positive(value):
-    return None if value > 0 else f"must be > 0 (got {value})"
-
-
-def _finite(value):
-    return None if math.isfinite(value) else f"must be finite (got {value})"
-
-
-PARAMETERS = [
-    ParamSpec("mu", 1.0, "nonlinearity mu of x'' - mu (1 - x^2) x' + x = u", lower=0.0),
-    ParamSpec("x0", 1.0, "initial charge x(0)", read_only=True, check=_finite),
-    ParamSpec("v0", 0.0, "initial current x'(0)", read_only=True, check=_finite),
-    ParamSpec("dt", 0.01, "step of simulated time, s", lower=0.0, read_only=True,
-              check=_positive),
-    ParamSpec("real_time_factor", 1.0,
-              "simulated seconds per wall second; 0 = as fast as possible", lower=0.0),
-    ParamSpec("duration", 0.0, "stop stepping after this much simulated time; 0 = never",
-              lower=0.0, read_only=True),
-    ParamSpec("noise", 0.0, "relative Gaussian noise on the published charge", lower=0.0),
-    ParamSpec("seed", 0, "seed of the noise", lower=0, read_only=True),
-    ParamSpec("wait_for_subscribers", 0,
-              "hold the first step until this many /vdp/charge subscribers have matched",
-              lower=0, read_only=True),
-    ParamSpec("force_timeout", 1.0,
-              "wall seconds without /vdp/force after which the force returns to 0",
-              lower=0.0, check=_positive),
-]
-
-
 class VdpSim(Node):
+    NAME = tables.SIM_NODE
+    PARAMETERS = tables.SIM_PARAMETERS
+
     def __init__(self, **kwargs):
-        super().__init__("vdp_sim", **kwargs)
-        declare_parameters(self, PARAMETERS)
+        super().__init__(self.NAME, **kwargs)
+        declare_parameters(self, self.PARAMETERS)
         self.add_post_set_parameters_callback(self._apply)
-        p = parameter_values(self, PARAMETERS)
+        p = parameter_values(self, self.PARAMETERS)
         self._dt, self._duration, self._noise = p["dt"], p["duration"], p["noise"]
         self._stepper = VdpStepper(p["mu"], p["x0"], p["v0"])
         self._rng = np.random.default_rng(p["seed"])
@@ -76,11 +52,12 @@ class VdpSim(Node):
         self._waiting_for = p["wait_for_subscribers"]
         self._set_pacing(p["real_time_factor"])
 
-        self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self._charge_pub = self.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
-                                                      DIAGNOSTICS_QOS)
-        self.create_subscription(Float64, "/vdp/force", self._on_force, 10)
+        self._status_name = graph.status_name(self.get_fully_qualified_name(), graph.PLANT_TASK)
+        self._clock_pub = self.create_publisher(Clock, graph.CLOCK, graph.CLOCK_QOS)
+        self._charge_pub = self.create_publisher(JointState, graph.CHARGE, graph.SAMPLE_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
+                                                      graph.DIAGNOSTICS_QOS)
+        self.create_subscription(Float64, graph.FORCE, self._on_force, graph.FORCE_QOS)
         steady_timer(self, TICK_S, self._tick)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._reported = (time.monotonic(), 0)
@@ -110,7 +87,7 @@ class VdpSim(Node):
     def _on_force(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
             self._forces_rejected += 1
-            self.get_logger().warn(f"ignoring non-finite force {msg.data} "
+            self.get_logger().warning(f"ignoring non-finite force {msg.data} "
                                    f"({self._forces_rejected} so far)", throttle_duration_sec=5.0)
             return
         self._force, self._force_received = msg.data, time.monotonic()
@@ -122,27 +99,36 @@ class VdpSim(Node):
         return step0 + int((now - wall0) * self._real_time_factor / self._dt) + 1 - self._step
 
     def _tick(self) -> None:
+        """Step as far as the pacing says, within one slice; then /clock once, at the time
+        reached (a clock message per step would only multiply traffic at high rates)."""
         if self._finished or not self._subscribers_ready():
             return
         start = time.monotonic()
-        due = self._steps_due(start)
-        while due > 0 and time.monotonic() - start < SLICE_S:
+        due, stepped = self._steps_due(start), 0
+        while stepped < due and time.monotonic() - start < SLICE_S:
             if self._duration and self._step * self._dt > self._duration + 1e-9:
                 self._finished = True
                 self.get_logger().info(f"duration {self._duration} s reached after "
                                        f"{self._step} samples; stepping stopped")
                 self._status()
-                return
+                break
             if not self._publish_next():
-                return
-            due -= 1
+                break
+            stepped += 1
+        if stepped:
+            self._clock_pub.publish(Clock(clock=self._time_reached()))
         self._report(time.monotonic())
+
+    def _time_reached(self):
+        """The simulated time of the latest sample, as a stamp."""
+        return to_time(max(self._step - 1, 0) * self._dt)
 
     def _subscribers_ready(self) -> bool:
         if not self._waiting_for:
             return True
         if self._charge_pub.get_subscription_count() < self._waiting_for:
-            self.get_logger().info(f"waiting for {self._waiting_for} /vdp/charge subscribers",
+            self.get_logger().info(f"waiting for {self._waiting_for} "
+                                   f"{self.resolve_topic_name(graph.CHARGE)} subscribers",
                                    once=True)
             return False
         self._waiting_for = 0
@@ -163,15 +149,17 @@ class VdpSim(Node):
         t = self._step * self._dt
         x, x_dot = self._stepper.state
         charge = float(add_relative_noise(x, self._noise, self._rng))
-        stamp = to_time(t)
-        self._clock_pub.publish(Clock(clock=stamp))
-        sample = JointState(name=[JOINT], position=[charge], velocity=[x_dot], effort=[force])
-        sample.header.stamp = stamp
+        sample = JointState(name=[graph.JOINT], position=[charge], velocity=[x_dot],
+                            effort=[force])
+        sample.header.stamp = to_time(t)
         self._charge_pub.publish(sample)
         self._step += 1
         return True
 
     def _status(self) -> None:
+        """Once a second: the plant's status, and /clock again, so that a node that joins
+        late or missed the last one (best effort) has the time even when stepping stopped."""
+        self._clock_pub.publish(Clock(clock=self._time_reached()))
         state = "finished" if self._finished else "waiting" if self._waiting_for else "running"
         values = {"state": state, "t": self._step * self._dt,
                   "samples_published": self._step, "mu": self._stepper.mu,
@@ -179,7 +167,7 @@ class VdpSim(Node):
                   "forces_rejected": self._forces_rejected}
         level, message = ("ERROR", self._error) if self._error else ("OK", state)
         self._diagnostics_pub.publish(diagnostic_array(
-            self, [diagnostic_status("vdp_sim: plant", level, message, values)]))
+            self._time_reached(), [diagnostic_status(self._status_name, level, message, values)]))
 
     def _report(self, now: float) -> None:
         then, count = self._reported
@@ -188,6 +176,11 @@ class VdpSim(Node):
             self.get_logger().info(f"t = {self._step * self._dt:.2f} s, {self._step} samples "
                                    f"published ({rate:.0f}/s)")
             self._reported = (now, self._step)
+
+
+    def close(self) -> int:
+        """Non-zero when the integrator failed during the run."""
+        return EXIT_FAILED if self._error else EXIT_OK
 
 
 def main(args=None) -> int:

@@ -14,20 +14,21 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-NODES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.pidoc_node",
-         "pidoc_monitor": "pidoc_ros.monitor_node"}
+NODES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
+         "pidoc_monitor": "pidoc_ros.ros.monitor_node"}
 
 
-def ros_args(**params) -> list[str]:
-    args = ["--ros-args"]
+def ros_args(namespace: str | None = None, **params) -> list[str]:
+    args = ["--ros-args"] + (["-r", f"__ns:={namespace}"] if namespace else [])
     for name, value in params.items():
         text = ("true" if value else "false") if isinstance(value, bool) else str(value)
         args += ["-p", f"{name}:={text}"]
     return args
 
 
-def start_node(name: str, **params) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", NODES[name]] + ros_args(**params),
+def start_node(name: str, namespace: str | None = None, **params) -> subprocess.Popen:
+    """A node as a process of its own; in `namespace` (e.g. "/a") if given."""
+    return subprocess.Popen([sys.executable, "-m", NODES[name]] + ros_args(namespace, **params),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
@@ -43,6 +44,14 @@ def stop(process: subprocess.Popen, sig=signal.SIGINT, timeout: float = 5.0):
         process.wait()
         code = None
     return code, process.stdout.read()
+
+
+def stop_cleanly(processes: dict[str, subprocess.Popen]) -> None:
+    """SIGINT to each; every one must exit 0, without a traceback."""
+    outputs = {name: stop(process) for name, process in processes.items()}
+    for name, (code, output) in outputs.items():
+        assert code == 0, f"{name} exited with {code}:\n{output}"
+        assert "Traceback" not in output, output
 
 
 class Listener:

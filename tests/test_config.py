@@ -2,7 +2,8 @@ import math
 
 import pytest
 
-from pidoc_ros.config import MACHINE_EPSILON, ConfigError, PidocConfig
+from pidoc_ros.core.config import MACHINE_EPSILON, SETTINGS, ConfigError, PidocConfig
+from pidoc_ros.core.settings import Setting
 
 
 def test_defaults_are_the_benchmark_and_the_reference_optimiser():
@@ -18,8 +19,9 @@ def test_defaults_are_the_benchmark_and_the_reference_optimiser():
     ({"neurons": 2.5}, "neurons must be an integer >= 1 (got 2.5)"),
     ({"mu": -1.0}, "mu must be a finite number >= 0 (got -1.0)"),
     ({"amplitude": 0.0}, "amplitude must be a finite number > 0 (got 0.0)"),
-    ({"lam": -2.0}, "lam must be >= 0 or inf (got -2.0)"),
-    ({"lam": math.nan}, "lam must be >= 0 or inf (got nan)"),
+    ({"lam": -2.0}, "lam must be a number >= 0 or inf (got -2.0)"),
+    ({"lam": math.nan}, "lam must be a number >= 0 or inf (got nan)"),
+    ({"lam": -math.inf}, "lam must be a number >= 0 or inf (got -inf)"),
     ({"reduction": "max"}, "reduction must be one of sum, mean (got 'max')"),
     ({"data_scale": "3/Lam"}, "data_scale must be one of 2/Lam, 1/Lam (got '3/Lam')"),
     ({"dtype": "float16"}, "dtype must be one of float32, float64 (got 'float16')"),
@@ -43,3 +45,45 @@ def test_replace_validates_too():
     with pytest.raises(ConfigError, match="layers"):
         PidocConfig().replace(layers=-3)
     assert PidocConfig().replace(layers=3).to_dict()["layers"] == 3
+
+
+def test_every_setting_has_help_and_its_default_keeps_its_rule():
+    for name, setting in SETTINGS.items():
+        assert setting.name == name and setting.help
+        assert setting.problem(setting.default) is None
+        assert getattr(PidocConfig(), name) == setting.default
+
+
+@pytest.mark.parametrize("setting, value, problem", [
+    (Setting("n", 3, "a count", lower=2), 1, "must be an integer >= 2 (got 1)"),
+    (Setting("n", 3, "a count", lower=2), 2.0, "must be an integer >= 2 (got 2.0)"),
+    (Setting("n", 3, "a count", lower=2), True, "must be an integer >= 2 (got True)"),
+    (Setting("dt", 0.1, "a step", lower=0.0, lower_open=True), 0.0,
+     "must be a finite number > 0 (got 0.0)"),
+    (Setting("f", 0.5, "a fraction", lower=0.0, upper=1.0), 1.5,
+     "must be a finite number >= 0 and <= 1 (got 1.5)"),
+    (Setting("f", 0.5, "a fraction", lower=0.0, upper=1.0), math.inf,
+     "must be a finite number >= 0 and <= 1 (got inf)"),
+    (Setting("x0", math.nan, "a position", allow_nan=True), math.inf,
+     "must be a number or nan (got inf)"),
+    (Setting("mode", "a", "a mode", choices=("a", "b")), "c", "must be one of a, b (got 'c')"),
+    (Setting("flag", True, "a switch"), "yes", "must be true or false (got 'yes')"),
+    (Setting("path", "", "a path"), 3, "must be a string (got 3)"),
+])
+def test_a_setting_refuses_what_breaks_its_rule_in_words(setting, value, problem):
+    assert setting.problem(value) == problem
+
+
+@pytest.mark.parametrize("setting, value", [
+    (Setting("n", 3, "a count", lower=2), 2),
+    (Setting("x0", math.nan, "a position", allow_nan=True), math.nan),
+    (Setting("lam", 1.0, "a weight", lower=0.0, allow_inf=True), math.inf),
+    (Setting("f", 0.5, "a fraction", lower=0.0), 3),                 # an int where a float goes
+])
+def test_a_setting_accepts_what_keeps_its_rule(setting, value):
+    assert setting.problem(value) is None
+
+
+def test_a_default_that_breaks_its_own_rule_is_a_programming_error():
+    with pytest.raises(ValueError, match="breaks its own rule"):
+        Setting("n", 0, "a count", lower=1)

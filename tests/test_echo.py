@@ -4,12 +4,12 @@ import time
 
 import numpy as np
 import yaml
+from rosgraph import Listener
 from trajectory_msgs.msg import JointTrajectory
 
-from pidoc_ros.echo import TRUNCATE, message_to_dict, select_field, to_yaml
-from pidoc_ros.messages import trajectory_msg
-from pidoc_ros.ros_common import LATCHED_QOS
-from rosgraph import Listener
+from pidoc_ros.cli.echo import TRUNCATE, message_to_dict, select_field, to_yaml
+from pidoc_ros.ros.graph import LATCHED_QOS
+from pidoc_ros.ros.messages import trajectory_msg
 
 POINTS = 200
 
@@ -42,7 +42,7 @@ def test_field_selection():
 
 
 def echo(*args):
-    return subprocess.run([sys.executable, "-m", "pidoc_ros.echo", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "pidoc_ros.cli.echo", *args], capture_output=True,
                           text=True, timeout=60)
 
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from pidoc_ros.config import PidocConfig
-from pidoc_ros.desired import desired_trajectory
-from pidoc_ros.loss import LossTerms, loss_terms
-from pidoc_ros.network import TrajectoryNet
-from pidoc_ros.training import PidocProblem
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.desired import desired_trajectory
+from pidoc_ros.core.loss import LossTerms, loss_terms
+from pidoc_ros.core.network import TrajectoryNet
+from pidoc_ros.core.training import PidocProblem
 
 
 def tiny_problem(**changes):
@@ -90,7 +90,8 @@ def test_desired_trajectory_for_arrays_and_tensors():
     np.testing.assert_allclose(x, 3.0 * np.sin(t))
     np.testing.assert_allclose(x_dot, 3.0 * np.cos(t))
     np.testing.assert_allclose(x_ddot + x, 0.0, atol=1e-15)
-    torch.testing.assert_close(desired_trajectory(torch.from_numpy(t), 3.0)[0], torch.from_numpy(x))
+    torch.testing.assert_close(desired_trajectory(torch.from_numpy(t), 3.0)[0],
+                               torch.from_numpy(x))
 
 
 def test_loss_terms_on_explicit_arrays():

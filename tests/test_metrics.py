@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from pidoc_ros.metrics import paper_error_as_published, period, phase_lag, trajectory_metrics
+from pidoc_ros.core.metrics import paper_error_as_published, period, phase_lag, trajectory_metrics
 
 T = np.linspace(0.0, 10 * math.pi, 3000)     # whole periods: RMS values in closed form
 

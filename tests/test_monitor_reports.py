@@ -2,7 +2,7 @@ import json
 
 import numpy as np
 
-from pidoc_ros.monitor_node import _ReportWriter
+from pidoc_ros.ros.monitor_node import _ReportWriter
 
 
 class Log:

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from pidoc_ros import kernels
-from pidoc_ros.network import TrajectoryNet
+from pidoc_ros.core import kernels
+from pidoc_ros.core.network import TrajectoryNet
 
 
 def fused_available():
@@ -81,7 +81,8 @@ def weighted_square_grad(net, theta, t, fn=None):
 
 @pytest.mark.parametrize("layers, neurons, points",
                          [(6, 30, 200), (2, 7, 1001), (1, 1, 3), (2, 12, 256), (3, 6, 128)])
-def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neurons, points, network_path):
+def test_parameter_gradient_matches_autograd_of_a_loss_on_all_three(layers, neurons, points,
+                                                                     network_path):
     net, theta = perturbed_net(layers, neurons)
     t = torch.linspace(0.0, 30.0, points, dtype=torch.float64)
     ours = weighted_square_grad(net, theta, t)

@@ -1,15 +1,15 @@
 """pidoc-reproduce on a tiny budget: tables, figures, report, resuming, failures."""
 import csv
-import json
 import math
 import re
 from pathlib import Path
 
 import pytest
 
-from pidoc_ros.config import PidocConfig
-from pidoc_ros.experiments import EXPERIMENTS, experiment_configs, paper_tables
-from pidoc_ros.reproduce import load_result, main, planned_runs, run_key, sweep
+from pidoc_ros.cli.reproduce import main
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.paper.experiments import EXPERIMENTS, experiment_configs, paper_tables
+from pidoc_ros.paper.sweep import load_result, planned_runs, run_key, sweep
 
 PAPER_MD = Path(__file__).resolve().parent.parent.parent / "shared" / "PAPER.md"
 TINY = ["--max-iter", "3", "--jobs", "2"]
@@ -68,7 +68,8 @@ def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     diverging = good.replace(amplitude=1e39)          # x_D overflows float32: the loss is inf
     failures = sweep({run_key(good): good, run_key(diverging): diverging}, tmp_path, 2,
                      lambda line: None)
-    assert list(failures) == [run_key(diverging)] and "TrainingDiverged" in failures[run_key(diverging)]
+    assert list(failures) == [run_key(diverging)]
+    assert "TrainingDiverged" in failures[run_key(diverging)]
     assert load_result(tmp_path, good) is not None
     assert load_result(tmp_path, diverging) is None
 

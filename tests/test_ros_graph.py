@@ -8,15 +8,20 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rosgraph import Listener, start_node, status_values, statuses, stop_cleanly
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pidoc_ros.messages import seconds
-from pidoc_ros.ros_common import (CLOCK_QOS, DIAGNOSTICS_QOS, LATCHED_QOS,
-                                  RESULT_READER_QOS, SAMPLE_QOS)
-from rosgraph import Listener, start_node, statuses, stop
-from sim_node.vdp import simulate
+from pidoc_ros.core.plant import simulate
+from pidoc_ros.ros.graph import (
+    CLOCK_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    RESULT_READER_QOS,
+    SAMPLE_QOS,
+)
+from pidoc_ros.ros.messages import seconds
 
 DT, DURATION, WINDOW, AMPLITUDE = 0.01, 12.0, 400, 3.0
 SAMPLES = int(round(DURATION / DT)) + 1
@@ -28,15 +33,18 @@ METRIC_KEYS = {"abs_mean_rel_error", "paper_error_as_published", "rmse_x", "rmse
 def graph(tmp_path_factory):
     output_dir = tmp_path_factory.mktemp("monitor")
     listener = Listener()
-    for msg_type, topic, qos in [(JointState, "/vdp/charge", SAMPLE_QOS), (Clock, "/clock", CLOCK_QOS),
+    for msg_type, topic, qos in [(JointState, "/vdp/charge", SAMPLE_QOS),
+                                 (Clock, "/clock", CLOCK_QOS),
                                  (JointTrajectory, "/pidoc/control", RESULT_READER_QOS),
                                  (JointTrajectory, "/pidoc/desired", RESULT_READER_QOS),
                                  (DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)]:
         listener.subscribe(msg_type, topic, qos)
     processes = {
-        "pidoc_monitor": start_node("pidoc_monitor", output_dir=str(output_dir)),
+        "pidoc_monitor": start_node("pidoc_monitor", output_dir=str(output_dir),
+                                    use_sim_time=True),
+        # the monitor and this listener read the trajectories: each gets every window
         "pidoc": start_node("pidoc", layers=1, neurons=8, window=WINDOW, hop=WINDOW, max_iter=40,
-                            amplitude=AMPLITUDE),
+                            amplitude=AMPLITUDE, wait_for_readers=2),
     }
     processes["vdp_sim"] = start_node("vdp_sim", mu=2.0, x0=1.5, real_time_factor=50.0,
                                       duration=DURATION, wait_for_subscribers=3)
@@ -45,11 +53,10 @@ def graph(tmp_path_factory):
                           and len(m["/vdp/charge"]) >= SAMPLES, 90, "a trained, measured window")
         yield listener, processes, output_dir
     finally:
-        outputs = {name: stop(p) for name, p in processes.items()}
-        listener.close()
-        for name, (code, output) in outputs.items():
-            assert code == 0, f"{name} exited with {code}:\n{output}"
-            assert "Traceback" not in output, output
+        try:
+            stop_cleanly(processes)
+        finally:
+            listener.close()
 
 
 def test_samples_equal_the_batch_solution(graph):
@@ -61,15 +68,18 @@ def test_samples_equal_the_batch_solution(graph):
     assert np.max(np.abs([s.position[0] for s in samples] - x)) < 1e-6
     assert np.max(np.abs([s.velocity[0] for s in samples] - v)) < 1e-6
     assert all(s.name == ["vdp"] and list(s.effort) == [0.0] for s in samples)
-    clock = listener.messages["/clock"]
-    assert clock and seconds(clock[-1].clock) == pytest.approx(DURATION, abs=1e-9)
+    # /clock is best effort, once per stepping slice and once a second: it reaches the end too
+    listener.wait_for(lambda m: m["/clock"] and abs(seconds(m["/clock"][-1].clock) - DURATION)
+                      < 1e-9, 10, "the clock at the end of the run")
 
 
 def test_no_samples_lost_between_sim_and_pidoc(graph):
     listener, _, _ = graph
     messages = listener.wait_for(
-        lambda m: any(s.get("samples_published") == str(SAMPLES) for s in statuses(m, "vdp_sim: plant"))
-        and any(s.get("samples_accepted") == str(SAMPLES) for s in statuses(m, "pidoc: training")),
+        lambda m: any(s.get("samples_published") == str(SAMPLES)
+                      for s in statuses(m, "vdp_sim: plant"))
+        and any(s.get("samples_accepted") == str(SAMPLES)
+                for s in statuses(m, "pidoc: training")),
         20, f"{SAMPLES} samples sent and accepted")
     pidoc = statuses(messages, "pidoc: training")[-1]
     assert pidoc["samples_dropped"] == "0"
@@ -100,8 +110,11 @@ def test_a_late_subscriber_still_gets_the_latest_trajectory(graph):
     listener, _, _ = graph
 
     def all_published(m):
-        done = [s for s in statuses(m, "pidoc: training")
-                if s["state"] == "buffering" and s["windows_filled"] == str(SAMPLES // WINDOW)]
+        """Every window filled is trained and published (or skipped, when windows came faster
+        than they trained), and here."""
+        done = [s for s in statuses(m, "pidoc: training") if s["state"] == "buffering"
+                and s["windows_filled"] == str(SAMPLES // WINDOW) and s["windows_waiting"] == "0"
+                and int(s["windows_published"]) + int(s["windows_skipped"]) == SAMPLES // WINDOW]
         return done and int(done[-1]["windows_published"]) == len(m["/pidoc/control"])
     listener.wait_for(all_published, 30, "every window trained and received")
     latest = listener.messages["/pidoc/control"][-1]
@@ -117,12 +130,15 @@ def test_a_late_subscriber_still_gets_the_latest_trajectory(graph):
 
 def test_diagnostics_carry_the_documented_keys(graph):
     listener, _, _ = graph
-    messages = listener.wait_for(lambda m: any("iterations" in s for s in statuses(m, "pidoc: training")),
-                                 20, "a pidoc status after training")
+    messages = listener.wait_for(
+        lambda m: any("iterations" in s for s in statuses(m, "pidoc: training")), 20,
+        "a pidoc status after training")
     pidoc = [s for s in statuses(messages, "pidoc: training") if "iterations" in s][-1]
     assert {"state", "window_index", "window_start_s", "iterations", "evaluations", "loss",
             "loss_nn", "loss_ic", "loss_desired", "train_time_s", "stop_reason", "latency_s",
-            "buffered", "samples_accepted", "samples_dropped", "windows_skipped"} <= set(pidoc)
+            "buffered", "samples_accepted", "samples_dropped", "windows_skipped",
+            "kernel"} <= set(pidoc)
+    assert pidoc["kernel"] in ("c", "torch")
     assert int(pidoc["iterations"]) <= 40
     control = statuses(messages, "pidoc_monitor: control vs desired")[0]
     plant = statuses(messages, "pidoc_monitor: free plant vs desired")[0]
@@ -154,16 +170,11 @@ def set_parameter(listener, node_name, name, value):
     return future.result().results[0]
 
 
+# every refusal is tested in process (test_node_parameters); these go through the real
+# parameter services, as `ros2 param set` does
 @pytest.mark.parametrize("node, name, value, reason", [
     ("pidoc", "window", 1, "out of range"),
     ("pidoc", "reduction", "max", "reduction: must be one of sum, mean (got 'max')"),
-    ("pidoc", "lam", -1.0, "out of range"),
-    ("pidoc", "amplitude", 0.0, "amplitude must be a finite number > 0 (got 0.0)"),
-    ("pidoc", "threads", 4, "read-only"),
-    ("vdp_sim", "mu", -0.5, "out of range"),
-    ("vdp_sim", "mu", math.nan, "out of range"),
-    ("vdp_sim", "real_time_factor", math.inf, "real_time_factor: must be finite (got inf)"),
-    ("pidoc", "lam", math.nan, "out of range"),
     ("vdp_sim", "dt", 0.02, "read-only"),
     ("pidoc_monitor", "rmse_warn", 5.0, "rmse_warn must be <= rmse_error"),
 ])
@@ -188,3 +199,18 @@ def test_valid_parameters_apply_at_run_time(graph):
     assert lam.type == ParameterType.PARAMETER_DOUBLE and lam.double_value == math.inf
     assert max_iter.integer_value == 10
     assert all(p.poll() is None for p in processes.values())
+
+
+def test_diagnostics_are_stamped_in_simulated_time(graph):
+    listener, _, _ = graph
+    messages = listener.wait_for(
+        lambda m: any(s.get("state") == "finished" for s in statuses(m, "vdp_sim: plant")), 20,
+        "the simulator to finish")
+    stamps = {status.name: seconds(array.header.stamp)
+              for array in messages["/diagnostics"] for status in array.status}
+    assert stamps["vdp_sim: plant"] == pytest.approx(DURATION, abs=1e-9)
+    # the monitor runs on /clock (use_sim_time): its reports carry a time of this run
+    control = [array for array in messages["/diagnostics"]
+               if array.status[0].name == "pidoc_monitor: control vs desired"][0]
+    window_end = float(status_values(control.status[0])["window_end_s"])
+    assert window_end <= seconds(control.header.stamp) <= DURATION

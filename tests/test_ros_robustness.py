@@ -5,14 +5,13 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import QoSProfile
+from rosgraph import Listener, start_node, statuses, stop
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from pidoc_ros.messages import seconds, to_time
-from pidoc_ros.ros_common import DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
-from rosgraph import Listener, start_node, statuses, stop
+from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
+from pidoc_ros.ros.messages import seconds, to_time
 
 
 @pytest.fixture
@@ -107,22 +106,6 @@ def test_a_training_run_can_be_cancelled(listener):
     assert code == 0 and "Traceback" not in output
 
 
-@pytest.mark.parametrize("node, params, reason", [
-    ("vdp_sim", {"mu": -1.0}, "mu out of range"),
-    ("vdp_sim", {"dt": 0.0}, "dt: must be > 0 (got 0.0)"),
-    ("vdp_sim", {"noise": ".inf"}, "noise: must be finite (got inf)"),
-    ("pidoc", {"window": 1}, "window out of range"),
-    ("pidoc", {"reduction": "max"}, "reduction: must be one of sum, mean (got 'max')"),
-    ("pidoc_monitor", {"rmse_warn": 2.0, "rmse_error": 1.0}, "rmse_warn must be <= rmse_error"),
-])
-def test_invalid_parameters_are_refused_at_start_up(node, params, reason):
-    process = start_node(node, **params)
-    code, output = stop(process, timeout=30) if process.wait(30) is None else \
-        (process.returncode, process.stdout.read())
-    assert code == 2
-    assert reason in output and "Traceback" not in output
-
-
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig):
     listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
@@ -133,21 +116,22 @@ def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig)
     for name, process in processes.items():
         started = time.monotonic()
         code, output = stop(process, sig, timeout=5.0)
-        assert code == 0, f"{name} on {sig.name}: exit {code} after {time.monotonic() - started:.1f} s\n{output}"
+        took = time.monotonic() - started
+        assert code == 0, f"{name} on {sig.name}: exit {code} after {took:.1f} s\n{output}"
         assert "Traceback" not in output, output
 
 
 def test_nodes_read_a_params_file(listener):
-    from rclpy.parameter_client import AsyncParameterClient
-
-    from rosgraph import NODES
     import subprocess
     import sys
     from pathlib import Path
 
+    from rclpy.parameter_client import AsyncParameterClient
+    from rosgraph import NODES
+
     params_file = Path(__file__).resolve().parent.parent / "config" / "benchmark.yaml"
-    process = subprocess.Popen([sys.executable, "-m", NODES["pidoc"], "--ros-args", "--params-file",
-                                str(params_file), "-p", "lam:=10.0"],
+    process = subprocess.Popen([sys.executable, "-m", NODES["pidoc"], "--ros-args",
+                                "--params-file", str(params_file), "-p", "lam:=10.0"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                start_new_session=True)
     try:

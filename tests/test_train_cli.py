@@ -4,18 +4,26 @@ import sys
 
 import numpy as np
 
-from pidoc_ros.train_cli import main
+from pidoc_ros.cli.train import main
 
 SMALL = ["--layers", "1", "--neurons", "6", "--max-iter", "25", "--quiet"]
+
+
+def strict_json(text: str):
+    """JSON as the standard has it: a bare NaN or Infinity is an error."""
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+    return json.loads(text, parse_constant=refuse)
 
 
 def test_cli_end_to_end_writes_json_arrays_and_plot(tmp_path, capsys):
     json_path, npz_path, png_path = tmp_path / "r.json", tmp_path / "r.npz", tmp_path / "r.png"
     assert main(SMALL + ["--amplitude", "3", "--json", str(json_path), "--save", str(npz_path),
                          "--plot", str(png_path)]) == 0
-    result = json.loads(json_path.read_text())
-    assert set(result) == {"config", "iterations", "evaluations", "stop_reason", "train_time_s",
-                           "mean_loss", "final_loss", "loss_terms", "metrics"}
+    result = strict_json(json_path.read_text())
+    assert set(result) == {"config", "kernel", "iterations", "evaluations", "stop_reason",
+                           "train_time_s", "mean_loss", "final_loss", "loss_terms", "metrics"}
+    assert result["kernel"] in ("c", "torch")
     assert result["config"]["amplitude"] == 3.0 and result["config"]["layers"] == 1
     assert result["iterations"] == 25
     assert set(result["loss_terms"]) == {"nn", "ic", "desired"}
@@ -34,13 +42,13 @@ def test_cli_end_to_end_writes_json_arrays_and_plot(tmp_path, capsys):
 def test_lam_inf_flag_and_no_adam_step(tmp_path):
     json_path = tmp_path / "r.json"
     assert main(SMALL + ["--lam", "inf", "--no-adam-step", "--json", str(json_path)]) == 0
-    result = json.loads(json_path.read_text())
-    assert result["config"]["lam"] == float("inf") and result["config"]["adam_step"] is False
+    result = strict_json(json_path.read_text())
+    assert result["config"]["lam"] == "inf" and result["config"]["adam_step"] is False
     assert result["final_loss"] == result["loss_terms"]["desired"]
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "pidoc_ros.train_cli", *args],
+    return subprocess.run([sys.executable, "-m", "pidoc_ros.cli.train", *args],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -59,3 +67,12 @@ def test_progress_lines_go_to_stderr():
     done = run_cli("--layers", "1", "--neurons", "6", "--max-iter", "5")
     assert done.returncode == 0
     assert "iteration" in done.stderr and "loss" in done.stderr
+
+
+def test_json_dash_writes_the_result_to_stdout_with_null_for_nan(capsys):
+    # 25 iterations of a 1x6 network stay near zero: no period to measure (nan)
+    assert main(SMALL + ["--json", "-"]) == 0
+    captured = capsys.readouterr()
+    result = strict_json(captured.out)
+    assert result["metrics"]["period_s"] is None
+    assert "stopped after 25 iterations" in captured.err

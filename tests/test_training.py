@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from pidoc_ros.config import PidocConfig
-from pidoc_ros.training import PidocProblem, TrainingDiverged, train
-from sim_node.vdp import simulate
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.plant import simulate
+from pidoc_ros.core.training import PidocProblem, TrainingDiverged, train
 
 SMALL = dict(layers=2, neurons=8)
 

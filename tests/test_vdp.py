@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 from scipy.integrate import odeint
 
-from sim_node.vdp import VdpStepper, add_relative_noise, paper_time_grid, simulate
+from pidoc_ros.core.plant import add_relative_noise, paper_time_grid, simulate
+from sim_node.vdp import VdpStepper
 
 
 def test_paper_grid():

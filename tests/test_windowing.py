@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from pidoc_ros.windowing import Windower
+from pidoc_ros.online.windowing import Windower
 
 
 def feed(windower, times, x=None):

@@ -4,11 +4,11 @@ import time
 import numpy as np
 import pytest
 
-from pidoc_ros import worker as worker_module
-from pidoc_ros.config import PidocConfig
-from pidoc_ros.windowing import Window
-from pidoc_ros.worker import Job, TrainingWorker
-from sim_node.vdp import simulate
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.plant import simulate
+from pidoc_ros.online import worker as worker_module
+from pidoc_ros.online.windowing import Window
+from pidoc_ros.online.worker import Job, TrainingWorker
 
 SMALL = PidocConfig(layers=1, neurons=6, max_iter=30)
 BENCHMARK = PidocConfig()

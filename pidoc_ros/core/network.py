@@ -26,7 +26,8 @@ DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 
 class TrajectoryNet:
-    """An MLP of `layers` tanh layers of `neurons`, input t scaled to [-1, 1] over [t_min, t_max]."""
+    """An MLP of `layers` tanh layers of `neurons`; input t scaled to [-1, 1] over
+    [t_min, t_max]."""
 
     def __init__(self, layers: int, neurons: int, t_min: float, t_max: float,
                  dtype: str = "float32"):
@@ -37,6 +38,11 @@ class TrajectoryNet:
         self.dtype = DTYPES[dtype]
         self.shapes = list(zip(self.widths[1:], self.widths[:-1]))
         self.size = sum(rows * cols + rows for rows, cols in self.shapes)
+
+    @property
+    def kernel(self) -> str:
+        """Which path computes this network: "c" (the CPU kernel) or "torch" (tensor ops)."""
+        return kernels.path(self.dtype)
 
     def initial_parameters(self, seed: int) -> torch.Tensor:
         """Xavier normal weights truncated at two deviations (tf.truncated_normal), zero biases."""

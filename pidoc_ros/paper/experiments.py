@@ -12,7 +12,7 @@ import json
 import math
 from importlib import resources
 
-from .config import PidocConfig
+from pidoc_ros.core.config import PidocConfig
 
 
 def _structure(label: str) -> dict:
@@ -26,9 +26,11 @@ def _initial(label: str) -> dict:
 
 
 EXPERIMENTS: dict[str, dict] = {
-    "amplitude": {"title": "amplitude Lam of the desired trajectory", "figure": "Figure 4", "paper_reference": "sin",
+    "amplitude": {"title": "amplitude Lam of the desired trajectory", "figure": "Figure 4",
+                  "paper_reference": "sin",
                   "rows": {r: {"amplitude": float(r)} for r in ("1", "2", "3", "4", "5")}},
-    "initial": {"title": "initial position I of the plant", "figure": "Figure 5", "paper_reference": "cos",
+    "initial": {"title": "initial position I of the plant", "figure": "Figure 5",
+                "paper_reference": "cos",
                 "rows": {r: _initial(r) for r in ("(1,0)", "(5,0)", "(0,5)")}},
     "mu": {"title": "nonlinearity mu of the plant", "figure": "Figure 6", "paper_reference": "sin",
            "rows": {r: {"mu": float(r)} for r in ("1", "3", "5", "7", "9")}},
@@ -53,5 +55,5 @@ def experiment_configs(name: str, base: PidocConfig) -> dict[str, PidocConfig]:
 
 def paper_tables() -> dict:
     """The paper's |E|, T, L_bar and T_tilde per table and row, with their source."""
-    text = resources.files("pidoc_ros").joinpath("data/paper_tables.json").read_text()
+    text = resources.files("pidoc_ros.paper").joinpath("data/paper_tables.json").read_text()
     return json.loads(text)

@@ -1,21 +1,20 @@
 """One offline PIDOC run, no ROS graph: simulate the free plant, train, measure.
 
 This is what `pidoc-train`, `pidoc-reproduce` and the benchmark share, and it fixes the
-result format of DESIGN.md.
+result format (README, "The result format").
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sim_node.vdp import add_relative_noise, simulate
-
 from .config import PidocConfig
 from .desired import desired_trajectory
+from .files import to_json
 from .metrics import trajectory_metrics
+from .plant import add_relative_noise, simulate
 from .training import PidocProblem, Progress, TrainResult, train
 
 
@@ -30,10 +29,12 @@ class OfflineRun:
     result: TrainResult
 
     def summary(self) -> dict:
-        """The result format of DESIGN.md."""
+        """The result format: every setting, which path computed the network, the run, the
+        metrics."""
         x, x_dot, x_ddot = self.trajectory
         return {
             "config": self.cfg.to_dict(),
+            "kernel": self.result.kernel,
             "iterations": self.result.iterations,
             "evaluations": self.result.evaluations,
             "stop_reason": self.result.stop_reason,
@@ -45,7 +46,7 @@ class OfflineRun:
         }
 
     def write_json(self, path) -> None:
-        Path(path).write_text(json.dumps(self.summary(), indent=2) + "\n")
+        Path(path).write_text(to_json(self.summary()))
 
     def write_arrays(self, path) -> None:
         x, x_dot, x_ddot = self.trajectory

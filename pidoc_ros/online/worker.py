@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .config import PidocConfig
-from .training import PidocProblem, TrainResult, train
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.training import PidocProblem, TrainResult, train
+
 from .windowing import Window
 
 
@@ -112,7 +113,8 @@ class TrainingWorker:
         started = time.monotonic()
         cfg, window = job.cfg, job.window
         shape = (cfg.layers, cfg.neurons, cfg.dtype)
-        theta0 = self._warm[1] if job.warm_start and self._warm and self._warm[0] == shape else None
+        warm = job.warm_start and self._warm is not None and self._warm[0] == shape
+        theta0 = self._warm[1] if warm else None
         try:
             problem = PidocProblem(cfg, window.t, window.x, job.x_initial)
             result = train(problem, theta0=theta0, cancel=self._cancel,

@@ -1,18 +1,18 @@
 """`pidoc_monitor`: how well each controlled trajectory follows the desired one.
 
-For every /pidoc/control it computes DESIGN.md's metrics against /pidoc/desired, and the
-same for the free plant's /vdp/charge samples over that window, and publishes them on
+For every pidoc/control it computes the metrics (README, "Metrics") against pidoc/desired,
+and the same for the free plant's vdp/charge samples over that window, and publishes them on
 /diagnostics. With `output_dir` set it also writes one JSON and one PNG per window, from a
 writer thread (matplotlib never runs inside an executor callback).
 """
 from __future__ import annotations
 
 import bisect
-import json
 import math
 import queue
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,14 +21,18 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from .files import write_whole
-from .messages import seconds, trajectory_arrays
-from .metrics import trajectory_metrics
-from .ros_common import (DIAGNOSTICS_QOS, EXIT_FAILED, EXIT_OK, RESULT_READER_QOS, SAMPLE_QOS,
-                         ParamSpec, declare_parameters, diagnostic_array, diagnostic_status,
-                         parameter_values, run_node)
+from pidoc_ros.core.files import to_json, write_whole
+from pidoc_ros.core.metrics import trajectory_metrics
 
-PLANT_HISTORY = 200_000          # samples of /vdp/charge kept for comparison
+from . import graph, tables
+from .diagnostics import diagnostic_array, diagnostic_status
+from .messages import seconds, trajectory_arrays
+from .parameters import declare_parameters, parameter_values
+from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
+
+PLANT_HISTORY = 200_000          # samples of vdp/charge kept for comparison
+PLANT_WAIT_S = 5.0               # longest a window waits for the plant's samples over it
+PLANT_WAIT_CHECK_S = 0.5
 
 
 def _ordered(values):
@@ -36,31 +40,37 @@ def _ordered(values):
         f"rmse_warn must be <= rmse_error (got {values['rmse_warn']} > {values['rmse_error']})"
 
 
-PARAMETERS = [
-    ParamSpec("rmse_warn", 0.25, "rmse_x / Lam above which a comparison is WARN", lower=0.0),
-    ParamSpec("rmse_error", 1.0, "rmse_x / Lam above which a comparison is ERROR", lower=0.0),
-    ParamSpec("output_dir", "", "write window_NNNN.json and .png here; empty = nothing written",
-              read_only=True),
-]
-
-
 class PidocMonitor(Node):
+    NAME = tables.MONITOR_NODE
+    PARAMETERS = tables.MONITOR_PARAMETERS
+
     def __init__(self, **kwargs):
-        super().__init__("pidoc_monitor", **kwargs)
-        declare_parameters(self, PARAMETERS, check_all=_ordered)
+        super().__init__(self.NAME, **kwargs)
+        declare_parameters(self, self.PARAMETERS, check_all=_ordered)
+        output_dir = self.get_parameter("output_dir").value
+        self._writer = _ReportWriter(Path(output_dir), self.get_logger()) if output_dir else None
+        name = self.get_fully_qualified_name()
+        self._control_status = graph.status_name(name, graph.CONTROL_TASK)
+        self._plant_status = graph.status_name(name, graph.FREE_PLANT_TASK)
         self._plant_t: list[float] = []
         self._plant: list[tuple[float, float]] = []
         self._desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._pending_control: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # matched pairs whose plant samples are still on their way: start -> (pair, since)
+        self._awaiting_plant: dict[float, tuple[tuple, float]] = {}
         self.reports = 0
-        self._pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, "/vdp/charge", self._on_sample, SAMPLE_QOS)
-        self.create_subscription(JointTrajectory, "/pidoc/control", self._on_control,
-                                 RESULT_READER_QOS)
-        self.create_subscription(JointTrajectory, "/pidoc/desired", self._on_desired,
-                                 RESULT_READER_QOS)
-        output_dir = self.get_parameter("output_dir").value
-        self._writer = _ReportWriter(Path(output_dir), self.get_logger()) if output_dir else None
+        self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
+                                          graph.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, graph.CONTROL, self._on_control,
+                                 graph.RESULT_READER_QOS)
+        self.create_subscription(JointTrajectory, graph.DESIRED, self._on_desired,
+                                 graph.RESULT_READER_QOS)
+        self.get_logger().info(
+            f"measuring {self.resolve_topic_name(graph.CONTROL)} against "
+            f"{self.resolve_topic_name(graph.DESIRED)}"
+            + (f"; reports in {output_dir}" if output_dir else ""))
+        steady_timer(self, PLANT_WAIT_CHECK_S, self._report_ready)
 
     def _on_sample(self, msg: JointState) -> None:
         t = seconds(msg.header.stamp)
@@ -74,6 +84,8 @@ class PidocMonitor(Node):
         self._plant.append((msg.position[0], msg.velocity[0]))
         if len(self._plant_t) > PLANT_HISTORY:
             del self._plant_t[:PLANT_HISTORY // 10], self._plant[:PLANT_HISTORY // 10]
+        if self._awaiting_plant:
+            self._report_ready()
 
     def _on_desired(self, msg: JointTrajectory) -> None:
         self._desired[seconds(msg.header.stamp)] = trajectory_arrays(msg)
@@ -81,24 +93,38 @@ class PidocMonitor(Node):
 
     def _on_control(self, msg: JointTrajectory) -> None:
         if not msg.points:
-            self.get_logger().warn("ignoring an empty /pidoc/control trajectory")
+            self.get_logger().warning("ignoring an empty control trajectory")
             return
         self._pending_control[seconds(msg.header.stamp)] = trajectory_arrays(msg)
         self._match()
 
     def _match(self) -> None:
-        """Report each control trajectory once its desired one (same stamp) has come."""
+        """Pair each control trajectory with its desired one (same stamp)."""
         for start in sorted(set(self._pending_control) & set(self._desired)):
             t, control = self._pending_control.pop(start)
             _, desired = self._desired.pop(start)
-            self._report(start, t, control, desired)
+            self._awaiting_plant[start] = ((start, t, control, desired), time.monotonic())
         for stale in sorted(self._desired)[:-4]:
             del self._desired[stale]
+        self._report_ready()
+
+    def _report_ready(self) -> None:
+        """Report each pair once the plant's samples cover its window: the executor may hand
+        over a trajectory before the last samples of its window, which are still queued. A
+        window whose samples never come (no simulator, a restart) is reported after
+        PLANT_WAIT_S with what there is."""
+        latest = self._plant_t[-1] if self._plant_t else -math.inf
+        now = time.monotonic()
+        for start in sorted(self._awaiting_plant):
+            pair, since = self._awaiting_plant[start]
+            if latest >= pair[1][-1] - 1e-9 or now - since > PLANT_WAIT_S:
+                del self._awaiting_plant[start]
+                self._report(*pair)
 
     def _report(self, start: float, t, control, desired) -> None:
         # x_D = Lam sin t, x_D' = Lam cos t: Lam exactly, at every point
         amplitude = float(np.median(np.hypot(desired[0], desired[1])))
-        values = parameter_values(self, PARAMETERS)
+        values = parameter_values(self, self.PARAMETERS)
         control_metrics = trajectory_metrics(t, *control, amplitude)
         lo = bisect.bisect_left(self._plant_t, t[0] - 1e-9)
         hi = bisect.bisect_right(self._plant_t, t[-1] + 1e-9)
@@ -108,15 +134,15 @@ class PidocMonitor(Node):
             if plant_t.size >= 2 else None
         common = {"window_start_s": start, "window_end_s": float(t[-1]), "points": len(t),
                   "amplitude_desired": amplitude}
-        statuses = [diagnostic_status("pidoc_monitor: control vs desired",
+        statuses = [diagnostic_status(self._control_status,
                                       *self._grade(control_metrics, amplitude, values),
                                       {**common, **control_metrics})]
         if plant_metrics is not None:
             statuses.append(diagnostic_status(
-                "pidoc_monitor: free plant vs desired",
+                self._plant_status,
                 *self._grade(plant_metrics, amplitude, values),
                 {**common, "points": int(plant_t.size), **plant_metrics}))
-        self._pub.publish(diagnostic_array(self, statuses))
+        self._pub.publish(diagnostic_array(self.get_clock().now().to_msg(), statuses))
         self.reports += 1
         self.get_logger().info(
             f"window at t={start:.2f} s: control rmse_x {control_metrics['rmse_x']:.4g}, radius "
@@ -145,7 +171,14 @@ class _ReportWriter:
     report that cannot be written is logged and counted; the node's exit code says so."""
 
     def __init__(self, directory: Path, logger):
-        directory.mkdir(parents=True, exist_ok=True)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            probe = directory / ".pidoc_monitor_write_test"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as error:
+            raise StartupError(f"output_dir {str(directory)!r} cannot be written: "
+                               f"{error.strerror or error}") from error
         self._directory, self._logger = directory, logger
         self.failures = 0
         self._queue: queue.Queue = queue.Queue()
@@ -172,12 +205,12 @@ class _ReportWriter:
                                    f"{type(error).__name__}: {error}")
 
     def _write(self, number: int, report: dict, arrays) -> None:
-        from .plotting import plot_trajectory
+        from pidoc_ros.paper.plotting import plot_trajectory
 
         t, control, plant, amplitude = arrays
         stem = self._directory / f"window_{number:04d}"
         write_whole(stem.with_suffix(".json"),
-                     lambda path: path.write_text(json.dumps(report, indent=2) + "\n"))
+                     lambda path: path.write_text(to_json(report)))
         write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
             path, t, control, plant[0], plant[1], amplitude,
             title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))

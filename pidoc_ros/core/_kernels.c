@@ -363,15 +363,28 @@ static int run_blocks(const Net *net, const long *widths, const real *streams, l
     return 1;
 }
 
-/* The one entry point: with x, the network's (x, x', x'') at the input streams (3, n) into
- * x (3, n); with adjoint (3, n), the gradient in theta of sum(adjoint * x) into grad. Either
- * may be NULL. `threads` also fixes the order of the sums. 0 when out of memory. */
-int PUBLIC(network)(const real *theta, const long *widths, long maps, const real *streams,
-                    long n, real *x, const real *adjoint, real *grad, int threads) {
+/* The one call, declared field by field in kernels.py (NetworkCall); kernels.py checks every
+ * array's type and shape against `widths` and `n` before it calls. */
+typedef struct {
+    const real *theta;       /* all weights and biases, layer by layer */
+    const long *widths;      /* maps + 1 widths: 1, neurons..., 1 */
+    long maps;
+    const real *streams;     /* (3, n): the input t and its first two derivatives */
+    long n;
+    real *x;                 /* (3, n) out, or NULL */
+    const real *adjoint;     /* (3, n), or NULL */
+    real *grad;              /* like theta, out, or NULL */
+    int threads;             /* also fixes the order of the sums */
+} NetworkCall;
+
+/* With x, the network's (x, x', x'') at the input streams into x; with adjoint, the gradient
+ * in theta of sum(adjoint * x) into grad. 0 when out of memory. */
+int PUBLIC(network)(const NetworkCall *call) {
     Net net;
-    if (!net_from_theta(theta, widths, maps, &net))
+    if (!net_from_theta(call->theta, call->widths, call->maps, &net))
         return 0;
-    const int done = run_blocks(&net, widths, streams, n, x, adjoint, grad, threads);
+    const int done = run_blocks(&net, call->widths, call->streams, call->n, call->x,
+                                call->adjoint, call->grad, call->threads);
     free(net.storage);
     return done;
 }

@@ -21,6 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from .flags import OneLineParser
+
 TRUNCATE = 128
 
 
@@ -84,18 +86,48 @@ def wait_for_type(node: Node, executor, topic: str, timeout: float, stop) -> str
     return None
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="pidoc-echo", description=__doc__.splitlines()[0])
-    parser.add_argument("topic")
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="pidoc-echo", description=__doc__.splitlines()[0])
+    parser.add_argument("topic", help="the topic, e.g. /pidoc/control (relative: from /)")
     parser.add_argument("--once", action="store_true", help="print one message and exit")
     parser.add_argument("--field", help="print only this field (dots for nested: header.stamp)")
     parser.add_argument("--full-length", action="store_true", help="do not cut arrays at 128")
     parser.add_argument("--timeout", type=float, default=0.0,
                         help="give up after this many seconds without the topic or a message "
                              "(0: wait for ever)")
-    args = parser.parse_args(argv)
-    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
+    return parser
 
+
+def printer(args: argparse.Namespace, received: list[float]):
+    """The subscription callback: the message (or one field of it) as YAML, then ---."""
+    def on_message(msg) -> None:
+        value = select_field(message_to_dict(msg, None if args.full_length else TRUNCATE),
+                             args.field)
+        sys.stdout.write(to_yaml(value) + "---\n")
+        sys.stdout.flush()
+        received.append(time.monotonic())
+    return on_message
+
+
+def subscribe_and_spin(node: Node, executor, args: argparse.Namespace, topic: str,
+                       type_name: str, stop) -> int:
+    """Print messages until stopped, --once is satisfied, or --timeout passes without one."""
+    received: list[float] = []
+    node.create_subscription(message_class(type_name), topic, printer(args, received),
+                             matching_qos(node, topic))
+    started = time.monotonic()
+    while not stop() and not (args.once and received):
+        executor.spin_once(timeout_sec=0.1)
+        last = received[-1] if received else started
+        if args.timeout > 0 and time.monotonic() - last > args.timeout:
+            print(f"pidoc-echo: no message on {topic} for {args.timeout} s", file=sys.stderr)
+            return 1
+    return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
     stopping = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopping.append(True))
@@ -103,43 +135,23 @@ def main(argv=None) -> int:
     node = Node("pidoc_echo", start_parameter_services=False)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    code = 0
     try:
         type_name = wait_for_type(node, executor, topic, args.timeout, lambda: stopping)
         if type_name is None:
-            if not stopping:
-                print(f"pidoc-echo: no publisher of {topic} within {args.timeout} s",
-                      file=sys.stderr)
-                code = 1
-            return code
-        received = []
-
-        def on_message(msg):
-            value = select_field(message_to_dict(msg, None if args.full_length else TRUNCATE),
-                                 args.field)
-            sys.stdout.write(to_yaml(value) + "---\n")
-            sys.stdout.flush()
-            received.append(time.monotonic())
-
-        node.create_subscription(message_class(type_name), topic, on_message,
-                                 matching_qos(node, topic))
-        started = time.monotonic()
-        while not stopping and not (args.once and received):
-            executor.spin_once(timeout_sec=0.1)
-            last = received[-1] if received else started
-            if args.timeout > 0 and time.monotonic() - last > args.timeout:
-                print(f"pidoc-echo: no message on {topic} for {args.timeout} s", file=sys.stderr)
-                code = 1
-                break
+            if stopping:
+                return 0
+            print(f"pidoc-echo: no publisher of {topic} within {args.timeout} s",
+                  file=sys.stderr)
+            return 1
+        return subscribe_and_spin(node, executor, args, topic, type_name, lambda: stopping)
     except KeyError as error:
         print(f"pidoc-echo: {error.args[0]}", file=sys.stderr)
-        code = 2
+        return 2
     except (KeyboardInterrupt, ExternalShutdownException, BrokenPipeError):
-        pass
+        return 0
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return code
 
 
 if __name__ == "__main__":

@@ -11,8 +11,8 @@ import functools
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.optimize
@@ -43,6 +43,7 @@ class TrainResult:
     train_time_s: float
     loss_history: np.ndarray
     loss_terms: dict[str, float]
+    kernel: str                      # "c" or "torch": the path that computed the network
     cancelled: bool = False
     final_loss: float = field(init=False)
 
@@ -152,7 +153,8 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
     return TrainResult(theta=theta_final, iterations=int(result.nit), evaluations=evaluations,
                        stop_reason="cancelled" if cancelled else str(result.message),
                        train_time_s=elapsed, loss_history=np.asarray(history),
-                       loss_terms=final_terms.as_floats(), cancelled=cancelled)
+                       loss_terms=final_terms.as_floats(), kernel=problem.net.kernel,
+                       cancelled=cancelled)
 
 
 @functools.cache

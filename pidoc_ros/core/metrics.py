@@ -26,7 +26,8 @@ def trajectory_metrics(t, x, x_dot, x_ddot, amplitude: float) -> dict[str, float
         "paper_error_as_published": paper_error_as_published(x, x_desired, amplitude),
         "rmse_x": _rmse(x, x_desired),
         "rmse_xdot": _rmse(x_dot, x_dot_desired),
-        "rmse_xddot": math.nan if x_ddot is None else _rmse(np.asarray(x_ddot, float), x_ddot_desired),
+        "rmse_xddot": math.nan if x_ddot is None
+        else _rmse(np.asarray(x_ddot, float), x_ddot_desired),
         "amplitude": float((x[late].max() - x[late].min()) / 2.0),
         "radius_mean": float(np.mean(np.hypot(x[late], x_dot[late]))),
         "period_s": period(t[late], x[late]),

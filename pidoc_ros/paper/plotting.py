@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .desired import desired_trajectory
+from pidoc_ros.core.desired import desired_trajectory
 
 
 def draw_trajectory(axes, t, trajectory, x_free, v_free, amplitude: float,

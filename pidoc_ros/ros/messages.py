@@ -1,11 +1,12 @@
-"""Arrays to and from the messages of DESIGN.md; no numerics beyond the conversion."""
+"""Arrays to and from the graph's messages (layouts in `graph`); no numerics beyond that."""
 from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-JOINT = "vdp"
+from .graph import JOINT
+
 NANO = 1_000_000_000
 
 
@@ -37,7 +38,7 @@ def trajectory_msg(t: np.ndarray, trajectory: np.ndarray) -> JointTrajectory:
 
 
 def trajectory_arrays(msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
-    """(t, (x, x', x'')) from a trajectory of DESIGN.md's layout."""
+    """(t, (x, x', x'')) from a trajectory in the layout of `trajectory_msg`."""
     start = seconds(msg.header.stamp)
     t = start + np.array([seconds(p.time_from_start) for p in msg.points])
     trajectory = np.array([[p.positions[0] for p in msg.points],

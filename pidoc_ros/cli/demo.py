@@ -1,0 +1,377 @@
+"""`pidoc-demo`: the three nodes as separate processes, one consistent set of parameters.
+
+Starts pidoc_monitor, pidoc and vdp_sim in their own ROS domain with localhost discovery,
+follows /diagnostics until N windows are trained and measured (or a timeout, or a node
+dies), prints a summary, and shuts every process down: SIGINT, then SIGTERM, then kill.
+Each child also gets SIGTERM from the kernel should the demo itself die.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pidoc_ros.core.files import to_json
+from pidoc_ros.ros import tables
+
+from .flags import OneLineParser, add_setting_flags, check_setting_flags
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+FINAL_COUNT_WAIT_S = 2.0
+PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
+PR_SET_PDEATHSIG = 1
+STOP_GRACE_S = (5.0, 3.0)           # after SIGINT, then after SIGTERM
+
+
+@dataclass
+class Child:
+    name: str
+    command: list[str]
+    log_path: Path
+    process: subprocess.Popen | None = None
+    peak_rss_kb: int = 0
+    exit_code: int | None = None
+
+    def sample_memory(self) -> None:
+        try:
+            status = Path(f"/proc/{self.process.pid}/status").read_text()
+        except OSError:
+            return
+        for line in status.splitlines():
+            if line.startswith("VmHWM:"):
+                self.peak_rss_kb = max(self.peak_rss_kb, int(line.split()[1]))
+
+
+@dataclass
+class Observed:
+    windows: dict[float, dict] = field(default_factory=dict)     # by window start
+    training: dict[float, dict] = field(default_factory=dict)
+    pidoc: dict = field(default_factory=dict)
+    sim: dict = field(default_factory=dict)
+
+
+def _parent_death_signal() -> None:
+    """In the child before exec: a new session, and SIGTERM when the demo dies."""
+    os.setsid()
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
+DEMO_PIDOC = ("amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
+              "reduction", "data_scale", "dtype", "seed", "warm_start", "threads")
+DEMO_DEFAULTS = {
+    "dt": PAPER_DT,                 # the first window is the paper's grid
+    "real_time_factor": 3.0,        # a window fills in 10 s, about as long as it trains
+    "threads": 1,                   # on a small machine the other two nodes need a core
+}
+
+
+def _demo_settings(table, names) -> list:
+    chosen = [setting for setting in table if setting.name in names]
+    return [s.replace(default=DEMO_DEFAULTS[s.name]) if s.name in DEMO_DEFAULTS else s
+            for s in chosen]
+
+
+SIM_FLAGS = _demo_settings(tables.SIM_PARAMETERS, DEMO_SIM)
+PIDOC_FLAGS = _demo_settings(tables.PIDOC_PARAMETERS, DEMO_PIDOC)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="pidoc-demo", description=__doc__.splitlines()[0])
+    run = parser.add_argument_group("the demo")
+    run.add_argument("--windows", type=int, default=2, help="trained windows to wait for "
+                     "(default: 2)")
+    run.add_argument("--timeout", type=float, default=110.0,
+                     help="give up after this many seconds (default: 110)")
+    run.add_argument("--output-dir", type=Path, default=Path("out/demo"),
+                     help="figures, reports and node logs (default: out/demo)")
+    run.add_argument("--domain-id", type=int, default=None,
+                     help="ROS_DOMAIN_ID for the graph (default: one picked from the pid)")
+    add_setting_flags(parser.add_argument_group(tables.SIM_NODE), SIM_FLAGS)
+    add_setting_flags(parser.add_argument_group(tables.PIDOC_NODE), PIDOC_FLAGS)
+    return parser
+
+
+def _ros_args(**params) -> list[str]:
+    args = ["--ros-args"]
+    for name, value in params.items():
+        args += ["-p", f"{name}:={_yaml_value(value)}"]
+    return args
+
+
+def _yaml_value(value) -> str:
+    """A value as `-p NAME:=VALUE` takes it (YAML: true, .inf, .nan)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f".{value}" if not math.isfinite(value) else repr(value)
+    return str(value)
+
+
+def children(args: argparse.Namespace, out: Path) -> list[Child]:
+    python = sys.executable
+    logs = out / "logs"
+    # the simulator stops with the last sample of the last wanted window (samples 0 .. n-1)
+    duration = (args.window + (args.windows - 1) * args.hop - 1) * args.dt
+    sim = {s.name: getattr(args, s.name) for s in SIM_FLAGS}
+    pidoc = {s.name: getattr(args, s.name) for s in PIDOC_FLAGS}
+    # stamps of the results and the diagnostics in simulated time, as the samples are
+    sim_time = {"use_sim_time": True}
+    return [
+        Child(tables.MONITOR_NODE, [python, "-m", "pidoc_ros.ros.monitor_node"] + _ros_args(
+            output_dir=str(out.resolve()), **sim_time), logs / f"{tables.MONITOR_NODE}.log"),
+        Child(tables.PIDOC_NODE, [python, "-m", "pidoc_ros.ros.pidoc_node"] + _ros_args(
+            **pidoc, **sim_time, wait_for_readers=1), logs / f"{tables.PIDOC_NODE}.log"),
+        Child(tables.SIM_NODE, [python, "-m", "sim_node.node"] + _ros_args(
+            **sim, duration=duration, wait_for_subscribers=2), logs / f"{tables.SIM_NODE}.log"),
+    ]
+
+
+def start(child: Child, env: dict) -> None:
+    child.log_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(child.log_path, "w") as log:
+        child.process = subprocess.Popen(child.command, env=env, stdin=subprocess.DEVNULL,
+                                         stdout=log, stderr=subprocess.STDOUT,
+                                         preexec_fn=_parent_death_signal)
+
+
+def stop_all(kids: list[Child]) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL, each to the whole process group."""
+    running = [c for c in kids if c.process is not None]
+    for sig, grace in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]),
+                       (signal.SIGKILL, 5.0)):
+        alive = [c for c in running if c.process.poll() is None]
+        for child in alive:
+            child.sample_memory()
+            try:
+                os.killpg(child.process.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        for child in alive:
+            try:
+                child.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    for child in running:
+        child.exit_code = child.process.wait()
+
+
+def _values(status) -> dict:
+    values = {}
+    for item in status.values:
+        try:
+            values[item.key] = float(item.value)
+        except ValueError:
+            values[item.key] = item.value
+    return values
+
+
+class Follower:
+    """What the demo reads on /diagnostics: the monitor's figures per window, pidoc's training
+    figures per window and its counts, the simulator's count."""
+
+    def __init__(self):
+        from pidoc_ros.ros import graph  # rclpy: only once the children are forked
+
+        self.seen = Observed()
+        self._handlers = {
+            graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): self._on_control,
+            graph.status_name(tables.MONITOR_NODE, graph.FREE_PLANT_TASK): self._on_plant,
+            graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK): self._on_training,
+            graph.status_name(tables.SIM_NODE, graph.PLANT_TASK): self._on_sim,
+        }
+
+    def on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            handler = self._handlers.get(status.name)
+            if handler is not None:
+                handler(_values(status))
+
+    def windows_complete(self) -> int:
+        """Windows measured by the monitor whose training figures have come too."""
+        return sum("control" in window and start in self.seen.training
+                   for start, window in self.seen.windows.items())
+
+    def _on_control(self, values: dict) -> None:
+        start = values["window_start_s"]
+        if start not in self.seen.windows or "control" not in self.seen.windows[start]:
+            self.seen.windows.setdefault(start, {})["control"] = values
+            print(f"  window at t = {start:.2f} s: control rmse_x {values['rmse_x']:.4g}, "
+                  f"radius {values['radius_mean']:.4g}, period {values['period_s']:.4g} s, "
+                  f"phase lag {values['phase_lag_s']:.3g} s", flush=True)
+
+    def _on_plant(self, values: dict) -> None:
+        self.seen.windows.setdefault(values["window_start_s"], {})["plant"] = values
+
+    def _on_training(self, values: dict) -> None:
+        self.seen.pidoc = values
+        if "window_start_s" in values and "iterations" in values:
+            self.seen.training[values["window_start_s"]] = values
+
+    def _on_sim(self, values: dict) -> None:
+        self.seen.sim = values
+
+
+def follow(args: argparse.Namespace, kids: list[Child], domain: int,
+           stop: Callable[[], bool]) -> tuple[Observed, str]:
+    """Listen on /diagnostics until the windows are done, a node dies, the time is up or the
+    user stops; what was seen and how it ended. Imports rclpy only now: the children were
+    forked while this process had no threads (a forked child of a threaded process may
+    deadlock before exec)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+
+    from pidoc_ros.ros import graph
+
+    follower = Follower()
+    rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("pidoc_demo", start_parameter_services=False)
+    node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, follower.on_diagnostics,
+                             graph.DIAGNOSTICS_QOS)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        outcome = _wait_for_windows(args, kids, executor, follower, stop)
+        if outcome == "done":                   # the simulator's final count, for the summary
+            _spin_until(executor, lambda: follower.seen.sim.get("state") == "finished",
+                        FINAL_COUNT_WAIT_S)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return follower.seen, outcome
+
+
+def _wait_for_windows(args, kids: list[Child], executor, follower: Follower, stop) -> str:
+    deadline = time.monotonic() + args.timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.2)
+        for child in kids:
+            child.sample_memory()
+        dead = [c for c in kids if c.process.poll() is not None]
+        if stop():
+            return "interrupted"
+        if dead:
+            return f"{dead[0].name} exited early with code {dead[0].process.returncode}"
+        if follower.windows_complete() >= args.windows:
+            return "done"
+    return "timeout"
+
+
+def _spin_until(executor, condition: Callable[[], bool], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+
+
+def summary_rows(seen: Observed) -> list[dict]:
+    rows = []
+    for start in sorted(seen.windows):
+        window = seen.windows[start]
+        control, plant = window.get("control", {}), window.get("plant", {})
+        training = seen.training.get(start, {})
+        rows.append({"window_start_s": start, "iterations": training.get("iterations"),
+                     "loss": training.get("loss"), "train_time_s": training.get("train_time_s"),
+                     "latency_s": training.get("latency_s"), "kernel": training.get("kernel"),
+                     **{f"control_{k}": control.get(k) for k in
+                        ("rmse_x", "rmse_xddot", "amplitude", "radius_mean", "period_s",
+                         "phase_lag_s", "paper_error_as_published")},
+                     **{f"plant_{k}": plant.get(k)
+                        for k in ("rmse_x", "radius_mean", "period_s")}})
+    return rows
+
+
+def print_summary(rows, seen: Observed, kids: list[Child]) -> None:
+    def cell(value, spec):
+        return "-" if value is None else format(value, spec)
+
+    print()
+    print("| window start (s) | iterations | loss | train (s) | latency (s) | rmse_x | rmse_x'' | "
+          "radius | period (s) | phase lag (s) | free plant rmse_x |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['window_start_s']:.2f} | {cell(r['iterations'], '.0f')} "
+              f"| {cell(r['loss'], '.5g')} "
+              f"| {cell(r['train_time_s'], '.2f')} | {cell(r['latency_s'], '.2f')} "
+              f"| {cell(r['control_rmse_x'], '.4g')} | {cell(r['control_rmse_xddot'], '.4g')} "
+              f"| {cell(r['control_radius_mean'], '.4g')} | {cell(r['control_period_s'], '.4g')} "
+              f"| {cell(r['control_phase_lag_s'], '.3g')} | {cell(r['plant_rmse_x'], '.4g')} |")
+    sent = seen.sim.get("samples_published")
+    accepted = seen.pidoc.get("samples_accepted")
+    print()
+    print(f"samples: vdp_sim published {cell(sent, '.0f')}, pidoc accepted "
+          f"{cell(accepted, '.0f')}, "
+          f"dropped {cell(seen.pidoc.get('samples_dropped'), '.0f')}, windows skipped "
+          f"{cell(seen.pidoc.get('windows_skipped'), '.0f')}")
+    print("peak memory: " + ", ".join(f"{c.name} {c.peak_rss_kb / 1024:.0f} MiB" for c in kids))
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.windows < 1:
+        parser.error(f"--windows must be >= 1 (got {args.windows})")
+    check_setting_flags(parser, args, SIM_FLAGS + PIDOC_FLAGS)
+    out = args.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    # this process and its children: their own domain, discovery on this machine only
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
+    stopping: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda number, _frame: stopping.append(number))
+
+    kids = children(args, out)
+    print(f"pidoc-demo: domain {domain}, {args.windows} window(s) of {args.window} samples, "
+          f"real_time_factor {args.real_time_factor}; logs in {out / 'logs'}", flush=True)
+    started = time.monotonic()
+    try:
+        for child in kids:
+            start(child, env)
+        seen, outcome = follow(args, kids, domain, lambda: bool(stopping))
+    finally:
+        stop_all(kids)
+    rows = summary_rows(seen)
+    print_summary(rows, seen, kids)
+    codes = {c.name: c.exit_code for c in kids}
+    print(f"exit codes: {codes}; {outcome} after {time.monotonic() - started:.1f} s")
+    write_summary(out / "summary.json", outcome, rows, seen, kids)
+    print(f"figures and reports: {out}")
+    if outcome != "done":
+        print_failed_logs(kids, outcome)
+    if stopping:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if outcome == "done" and all(c == 0 for c in codes.values()) else EXIT_FAILED
+
+
+def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,
+                  kids: list[Child]) -> None:
+    path.write_text(to_json({
+        "outcome": outcome, "windows": rows,
+        "exit_codes": {c.name: c.exit_code for c in kids},
+        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in kids},
+        "samples_published": seen.sim.get("samples_published"),
+        "pidoc_status": seen.pidoc}))
+
+
+def print_failed_logs(kids: list[Child], outcome: str) -> None:
+    for child in kids:
+        if child.exit_code not in (0, None) or outcome.startswith(child.name):
+            tail = child.log_path.read_text().splitlines()[-10:]
+            print(f"--- last lines of {child.log_path}:\n" + "\n".join(tail), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""`pidoc-reproduce`: the paper's six experiments, their tables beside the paper's, figures
+and a report of which findings hold.
+
+Runs are stored under OUT/runs by a hash of their whole configuration, so an interrupted
+sweep resumes and a failed run is reported while the others go on.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
+from pidoc_ros.paper.experiments import EXPERIMENTS
+from pidoc_ros.paper.report import write_outputs
+from pidoc_ros.paper.sweep import SweepOutcome, planned_runs, sweep
+
+from .flags import OneLineParser, add_setting_flags
+
+EXIT_OK, EXIT_FAILED = 0, 1
+SWEEP_SETTINGS = [SETTINGS["max_iter"], SETTINGS["dtype"], SETTINGS["reduction"]]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="pidoc-reproduce", description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", choices=["all", *EXPERIMENTS], default="all",
+                        help="one experiment (a table of the paper), or all six")
+    parser.add_argument("--out", type=Path, default=Path("out/reproduce"),
+                        help="where runs/, tables/, figures/ and REPORT.md go "
+                             "(default: out/reproduce)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="runs in parallel processes (default: the cores there are)")
+    add_setting_flags(parser, SWEEP_SETTINGS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+                        help="one run per seed; the tables show medians (default: 0)")
+    return parser
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The invocation with every choice spelled out, for the report's header."""
+    return (f"pidoc-reproduce --experiment {args.experiment} --jobs {args.jobs} --max-iter "
+            f"{args.max_iter} --dtype {args.dtype} --reduction {args.reduction} --seeds "
+            + " ".join(map(str, args.seeds)))
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1 (got {args.jobs})")
+    try:
+        base = PidocConfig(max_iter=args.max_iter, dtype=args.dtype, reduction=args.reduction,
+                           threads=max(1, (os.cpu_count() or 1) // args.jobs))
+        for seed in args.seeds:
+            base.replace(seed=seed)                  # refuses a bad seed before any run
+    except ConfigError as error:
+        parser.error(str(error))
+
+    names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
+    runs_dir = args.out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    cells, distinct = planned_runs(names, base, args.seeds)
+    failures = sweep(distinct, runs_dir, args.jobs, lambda line: print(line, flush=True))
+    outcome = SweepOutcome(cells, runs_dir, failures, time.perf_counter() - started)
+    write_outputs(args.out, names, outcome, command_line(args))
+    if failures:
+        print(f"{len(failures)} run(s) failed: " + "; ".join(failures.values()),
+              file=sys.stderr)
+    return EXIT_FAILED if failures else EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""`pidoc-train`: one offline PIDOC run (simulate the free plant, train, measure) from flags."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
+from pidoc_ros.core.files import to_json
+
+from .flags import OneLineParser, add_setting_flags
+
+PROGRESS_PERIOD_S = 1.0
+
+
+def config_from_args(args: argparse.Namespace) -> PidocConfig:
+    return PidocConfig(**{name: getattr(args, name) for name in SETTINGS})
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog="pidoc-train",
+        description="Simulate the free van der Pol circuit and train PIDOC on it once. "
+                    "Defaults are the paper's benchmark.")
+    add_setting_flags(parser, list(SETTINGS.values()))
+    parser.add_argument("--json", metavar="FILE",
+                        help="write the result (README, 'The result format'); - for stdout")
+    parser.add_argument("--save", metavar="FILE.npz", help="write the arrays")
+    parser.add_argument("--plot", metavar="FILE.png", help="draw the Figure 3 panels and the loss")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+    except ConfigError as error:
+        parser.error(str(error))
+    from pidoc_ros.core.offline import run_offline  # torch loads once the flags are good
+
+    try:
+        run = run_offline(cfg, progress=None if args.quiet else _progress_printer())
+    except KeyboardInterrupt:
+        print("pidoc-train: interrupted", file=sys.stderr)
+        return 130
+    except (RuntimeError, ValueError) as error:
+        print(f"pidoc-train: training failed: {error}", file=sys.stderr)
+        return 1
+    summary = run.summary()
+    _print_summary(summary, sys.stderr if args.json == "-" else sys.stdout)
+    if args.json == "-":
+        sys.stdout.write(to_json(summary))
+    elif args.json:
+        run.write_json(args.json)
+    if args.save:
+        run.write_arrays(args.save)
+    if args.plot:
+        from pidoc_ros.paper.plotting import plot_trajectory
+        plot_trajectory(args.plot, run.t, run.trajectory, run.x_free, run.v_free, cfg.amplitude,
+                        run.result.loss_history, title=_title(cfg))
+    return 0
+
+
+def _progress_printer():
+    last = [-math.inf]
+    start = time.perf_counter()
+
+    def progress(iteration: int, loss: float) -> None:
+        now = time.perf_counter()
+        if now - last[0] >= PROGRESS_PERIOD_S:
+            last[0] = now
+            print(f"  iteration {iteration:6d}  loss {loss:.6g}  ({now - start:.1f} s)",
+                  file=sys.stderr, flush=True)
+    return progress
+
+
+def _print_summary(summary: dict, out) -> None:
+    metrics, terms = summary["metrics"], summary["loss_terms"]
+    print(f"stopped after {summary['iterations']} iterations, {summary['evaluations']} "
+          f"evaluations, {summary['train_time_s']:.2f} s on the {summary['kernel']} path: "
+          f"{summary['stop_reason']}", file=out)
+    print(f"loss {summary['final_loss']:.6g} (MSE_NN {terms['nn']:.6g}, MSE_I "
+          f"{terms['ic']:.3g}, MSE_D {terms['desired']:.6g}), mean over iterations "
+          f"{summary['mean_loss']:.6g}", file=out)
+    rounded = {k: round(v, 6) for k, v in metrics.items()}
+    print("metrics " + to_json(rounded, indent=None).strip(), file=out)
+
+
+def _title(cfg: PidocConfig) -> str:
+    return (f"PIDOC: Lam={cfg.amplitude:g}, mu={cfg.mu:g}, I=({cfg.x0:g}, {cfg.v0:g}), "
+            f"lam={cfg.lam:g}, {cfg.layers}x{cfg.neurons}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""The forced van der Pol circuit x'' - mu (1 - x^2) x' + x = u, simulated as the paper does.
+
+x is the capacitor charge, x' the current (dimensionless, as in the paper). This is the
+model every part shares: the offline runs simulate it as the paper's `odeint` call does, and
+the simulator node (`sim_node`) steps the same right-hand side and tolerances.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import odeint
+
+RTOL = 1e-6
+ATOL = 1e-10
+PAPER_DURATION_S = 30.0
+PAPER_SAMPLES = 3000
+
+
+def paper_time_grid() -> np.ndarray:
+    """The paper's sample times, np.linspace(0, 30, 3000)."""
+    return np.linspace(0.0, PAPER_DURATION_S, PAPER_SAMPLES)
+
+
+def vdp_rhs(t: float, state, mu: float, force: float = 0.0) -> list[float]:
+    """d/dt (x, x') for the forced circuit; `t` first, as scipy's `ode` wants it."""
+    x, x_dot = state
+    return [x_dot, mu * (1.0 - x * x) * x_dot - x + force]
+
+
+def simulate(mu: float, x0: float, v0: float, t: np.ndarray | None = None):
+    """Free (u = 0) trajectory on the time grid `t` (default: the paper's), as (t, x, x')."""
+    t = paper_time_grid() if t is None else np.asarray(t, dtype=float)
+    states = odeint(vdp_rhs, [x0, v0], t, args=(mu,), tfirst=True, rtol=RTOL, atol=ATOL)
+    return t, states[:, 0], states[:, 1]
+
+
+def add_relative_noise(x: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
+    """x (1 + noise N(0, 1)), the multiplicative noise of the authors' noisy data sets."""
+    if noise == 0.0:
+        return np.asarray(x, dtype=float)
+    return x * (1.0 + noise * rng.standard_normal(np.shape(x)))
+
+
+def check_mu(mu: float) -> None:
+    if not (math.isfinite(mu) and mu >= 0.0):
+        raise ValueError(f"mu must be a finite number >= 0 (got {mu})")

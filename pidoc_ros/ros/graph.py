@@ -1,0 +1,52 @@
+"""The graph contract: every node, topic, service and status name, and every QoS profile with
+its reason. Written once here; the nodes, the demo and the tests read it, and the README's
+tables say the same (each node's name and parameters are in `tables`).
+
+Topic and service names are relative, so `-r __ns:=/robot1` moves a whole graph to
+`/robot1/vdp/charge` and so on, and two namespaced graphs in one domain never meet.
+`/diagnostics` and `/clock` stay global, as ROS conventions have them; diagnostic statuses
+carry the node's full name, so the graphs' statuses stay apart there too.
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# topics and services
+CHARGE = "vdp/charge"                # sensor_msgs/JointState, one per simulated step
+FORCE = "vdp/force"                  # std_msgs/Float64, external forcing u
+CONTROL = "pidoc/control"            # trajectory_msgs/JointTrajectory, per trained window
+DESIRED = "pidoc/desired"            # trajectory_msgs/JointTrajectory, x_D on the same samples
+CANCEL = "pidoc/cancel"              # std_srvs/Trigger: stop the training run in progress
+DIAGNOSTICS = "/diagnostics"         # diagnostic_msgs/DiagnosticArray
+CLOCK = "/clock"                     # rosgraph_msgs/Clock, simulated time
+
+JOINT = "vdp"                        # the one joint name of samples and trajectories
+
+# the task part of each diagnostic status name, "<node>: <task>"
+PLANT_TASK = "plant"
+TRAINING_TASK = "training"
+CONTROL_TASK = "control vs desired"
+FREE_PLANT_TASK = "free plant vs desired"
+
+
+def status_name(node: str, task: str) -> str:
+    """"pidoc: training" in the root namespace, "robot1/pidoc: training" under /robot1."""
+    return f"{node.lstrip('/')}: {task}"
+
+
+# Results: a late subscriber (`ros2 topic echo` started afterwards) still gets the latest.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Reading results: latched too, with room for several that arrive while the reader is busy.
+RESULT_READER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Samples: reliable with a deep history, so that a fast simulator does not overrun a busy
+# reader between two of its turns on the executor.
+SAMPLE_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST)
+# Forcing: the newest few commands; a zero-order hold uses only the latest.
+FORCE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# As rclcpp's ClockQoS: only the newest time matters, and a late one is worthless.
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Status: reliable, so that a reader that counts (the demo, a test) misses none in a burst.
+DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

@@ -1,0 +1,239 @@
+"""`pidoc`: trains PIDOC on windows of vdp/charge and publishes the controlled trajectory.
+
+Thin by design: samples go into a `Windower`, full windows to a `TrainingWorker` thread,
+and finished runs come back through a queue that a short timer empties to publish
+pidoc/control and pidoc/desired (latched) and the node's status on /diagnostics.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from pidoc_ros.core.config import ConfigError, PidocConfig
+from pidoc_ros.core.desired import desired_trajectory
+from pidoc_ros.online.windowing import Windower
+from pidoc_ros.online.worker import Job, Outcome, TrainingWorker
+
+from . import graph, tables
+from .diagnostics import diagnostic_array, diagnostic_status
+from .messages import seconds, trajectory_msg
+from .parameters import declare_parameters, parameter_values
+from .runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
+
+COLLECT_PERIOD_S = 0.05
+STATUS_PERIOD_S = 1.0
+PROGRESS_LOG_PERIOD_S = 5.0
+ACK_WAIT_S = 10.0               # longest a trained window waits for readers to take the last
+NO_WAIT = Duration(seconds=0)
+
+
+def training_config(values: dict) -> PidocConfig:
+    """The core's configuration from the node's parameters (raises ConfigError)."""
+    return PidocConfig(**{name: values[name] for name in tables.PIDOC_CONFIG_PARAMETERS})
+
+
+def _span(outcome: Outcome) -> str:
+    window = outcome.job.window
+    return f"window {window.index} [t {window.t[0]:.2f}-{window.t[-1]:.2f} s]"
+
+
+def _config_problem(values: dict) -> str | None:
+    try:
+        training_config(values)
+    except ConfigError as error:
+        return str(error)
+    return None
+
+
+class PidocNode(Node):
+    NAME = tables.PIDOC_NODE
+    PARAMETERS = tables.PIDOC_PARAMETERS
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        declare_parameters(self, self.PARAMETERS, check_all=_config_problem)
+        self.add_post_set_parameters_callback(self._apply)
+        values = parameter_values(self, self.PARAMETERS)
+        self._windower = Windower(values["window"], values["hop"])
+        self._worker = TrainingWorker()
+        self._last = None                       # the latest Outcome
+        self._published = 0
+        self._published_at = -math.inf
+        self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
+        self._unacknowledged = 0
+        self._reported_drops = 0
+
+        self._status_name = graph.status_name(self.get_fully_qualified_name(),
+                                              graph.TRAINING_TASK)
+        self._control_pub = self.create_publisher(JointTrajectory, graph.CONTROL,
+                                                  graph.LATCHED_QOS)
+        self._desired_pub = self.create_publisher(JointTrajectory, graph.DESIRED,
+                                                  graph.LATCHED_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
+                                                      graph.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
+        self.create_service(Trigger, graph.CANCEL, self._on_cancel)
+        steady_timer(self, COLLECT_PERIOD_S, self._collect)
+        steady_timer(self, STATUS_PERIOD_S, self._status)
+        cfg = training_config(values)
+        self.get_logger().info(
+            f"PIDOC {cfg.layers}x{cfg.neurons}, Lam={cfg.amplitude}, lam={cfg.lam}, "
+            f"window={values['window']}, hop={values['hop']}; waiting for "
+            f"{self.resolve_topic_name(graph.CHARGE)}")
+
+    def _apply(self, params) -> None:
+        names = {p.name for p in params}
+        if names & {"window", "hop"}:
+            values = parameter_values(self, self.PARAMETERS)
+            self._windower.resize(values["window"], values["hop"])
+        self.get_logger().info(f"parameters set: {', '.join(sorted(names))} "
+                               "(network and loss settings apply from the next window)")
+
+    def _on_sample(self, msg: JointState) -> None:
+        window = self._windower.add(seconds(msg.header.stamp), msg.position, msg.velocity)
+        if window is None:
+            return
+        values = parameter_values(self, self.PARAMETERS)
+        x_initial = window.x[0] if math.isnan(values["x0"]) else values["x0"]
+        self._worker.submit(Job(window, training_config(values), float(x_initial),
+                                values["warm_start"], time.monotonic()))
+
+    def _on_cancel(self, _request, response):
+        response.success = self._worker.cancel_current()
+        response.message = "cancelling the run in progress" if response.success \
+            else "no training run in progress"
+        return response
+
+    def _collect(self) -> None:
+        """Take finished runs from the worker; publish the next trained window once every
+        reader has acknowledged the previous one. A latched topic keeps one message, so a new
+        one would overwrite what a slow reader has not taken yet."""
+        while not self._worker.outcomes.empty():
+            outcome = self._worker.outcomes.get_nowait()
+            self._last = outcome
+            if outcome.error is None:
+                self._unsent.append(outcome)
+                continue
+            log = self.get_logger().warning if outcome.error == "cancelled" else \
+                self.get_logger().error
+            log(f"{_span(outcome)}: {outcome.error}; nothing published")
+            self._status()
+        if self._unsent and self._readers_have_the_last():
+            self._publish(self._unsent.popleft())
+            self._status()
+
+    def _readers_have_the_last(self) -> bool:
+        """True once the readers asked for (`wait_for_readers`) have matched and every reader
+        acknowledged the last trajectories, or ACK_WAIT_S after they went out (a stalled
+        reader must not stop the node; that is counted and logged)."""
+        publishers = (self._control_pub, self._desired_pub)
+        readers = self.get_parameter("wait_for_readers").value
+        if any(pub.get_subscription_count() < readers for pub in publishers):
+            self.get_logger().info(f"waiting for {readers} readers of the trajectories",
+                                   once=True)
+            return False
+        if all(pub.wait_for_all_acked(NO_WAIT) for pub in publishers):
+            return True
+        if time.monotonic() - self._published_at < ACK_WAIT_S:
+            return False
+        self._unacknowledged += 1
+        self.get_logger().warning(f"a reader has not acknowledged window "
+                                  f"{self._published - 1} after {ACK_WAIT_S:g} s; publishing "
+                                  "the next one over it")
+        return True
+
+    def _publish(self, outcome: Outcome) -> None:
+        window, result = outcome.job.window, outcome.result
+        self._control_pub.publish(trajectory_msg(window.t, outcome.trajectory))
+        desired = np.array(desired_trajectory(window.t, outcome.job.cfg.amplitude))
+        self._desired_pub.publish(trajectory_msg(window.t, desired))
+        self._published += 1
+        self._published_at = time.monotonic()
+        terms = result.loss_terms
+        self.get_logger().info(
+            f"{_span(outcome)}: {result.iterations} iterations, loss {result.final_loss:.6g} "
+            f"(nn {terms['nn']:.4g}, ic {terms['ic']:.3g}, desired {terms['desired']:.4g}), "
+            f"{result.train_time_s:.2f} s training on the {result.kernel} path; published "
+            f"{self._published_at - outcome.job.full_at:.2f} s after the window filled")
+
+    def _status(self) -> None:
+        training, progress = self._worker.training()
+        values = self._counts(training is not None)
+        if progress is not None:
+            values.update(self._progress(training, *progress))
+        if self._last is not None:
+            values.update(self._last_window(self._last))
+        level, message = self._level(values)
+        self._diagnostics_pub.publish(diagnostic_array(
+            self.get_clock().now().to_msg(),
+            [diagnostic_status(self._status_name, level, message, values)]))
+
+    def _counts(self, training: bool) -> dict:
+        windower, dropped = self._windower, self._windower.dropped
+        return {
+            "state": "training" if training else "buffering",
+            "buffered": windower.buffered,
+            "windows_filled": windower.windows,
+            "windows_published": self._published,
+            "windows_waiting": len(self._unsent),
+            "windows_unacknowledged": self._unacknowledged,
+            "windows_skipped": self._worker.skipped,
+            "samples_accepted": windower.accepted,
+            "samples_dropped": sum(dropped.values()),
+            **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
+            "buffer_restarts": windower.restarts,
+        }
+
+    def _progress(self, training: Job, iteration: int, loss: float) -> dict:
+        self.get_logger().info(f"window {training.window.index}: iteration {iteration}, "
+                               f"loss {loss:.6g}", throttle_duration_sec=PROGRESS_LOG_PERIOD_S)
+        return {"training_window": training.window.index, "training_iteration": iteration,
+                "training_loss": loss}
+
+    @staticmethod
+    def _last_window(last: Outcome) -> dict:
+        window, result = last.job.window, last.result
+        spacing = np.diff(window.t)
+        values = {"window_index": window.index, "window_start_s": float(window.t[0]),
+                  "window_median_spacing_s": float(np.median(spacing)),
+                  "window_max_gap_s": float(spacing.max()),
+                  "latency_s": last.finished_at - last.job.full_at}
+        if result is not None:
+            values.update(iterations=result.iterations, evaluations=result.evaluations,
+                          stop_reason=result.stop_reason, loss=result.final_loss,
+                          **{f"loss_{k}": v for k, v in result.loss_terms.items()},
+                          train_time_s=result.train_time_s, kernel=result.kernel)
+        return values
+
+    def _level(self, values: dict) -> tuple[str, str]:
+        """ERROR while the last window failed; WARN once for samples dropped since the last
+        status; OK otherwise."""
+        last, dropped = self._last, values["samples_dropped"]
+        new_drops, self._reported_drops = dropped - self._reported_drops, dropped
+        if last is not None and last.error is not None and last.error != "cancelled":
+            return "ERROR", f"window {last.job.window.index} failed: {last.error}"
+        if new_drops > 0:
+            return "WARN", f"{new_drops} samples dropped"
+        return "OK", values["state"]
+
+    def close(self) -> int:
+        """Stop and join the training thread before the node goes; the exit code."""
+        return EXIT_OK if self._worker.close() else EXIT_FAILED
+
+
+def main(args=None) -> int:
+    return run_node(PidocNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

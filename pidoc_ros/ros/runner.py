@@ -1,0 +1,164 @@
+"""A node's command line and life: `--help`, one-line start-up errors, spin, ordered teardown.
+
+    pidoc-node --help                  the parameters (name, default, rule, meaning); no node
+    pidoc-node --ros-args -p window:=1 one line on stderr, exit code 2
+
+The signals only set a flag: the executor finishes the callback it is in, the node's
+`close()` stops its worker, and only then does the context go (rclpy's own handlers would
+invalidate the context under a publishing callback).
+"""
+from __future__ import annotations
+
+import re
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import rclpy
+import yaml
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from .parameters import parameters_help
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_START = 0, 1, 2
+SPIN_PERIOD_S = 0.1
+
+
+class StartupError(Exception):
+    """A node cannot start as configured (an unusable output directory, say); one line."""
+
+
+def steady_timer(node: Node, period_s: float, callback):
+    """A timer on the wall clock, which keeps running whatever use_sim_time says, so that
+    periodic work (status, progress) is not multiplied by a fast simulation."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
+    """The node's main(): the exit code (0 ok, 1 failed while running, 2 could not start)."""
+    args = sys.argv if args is None else args
+    if _wants_help(args[1:]):
+        print(usage(node_class, _program(args, node_class)))
+        return EXIT_OK
+    name = node_class.NAME
+    problem = ros_arguments_problem(args[1:])
+    if problem is not None:
+        return _refuse(name, problem)
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    code = EXIT_OK
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = node_class()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterException, StartupError) as error:
+        code = _refuse(name, f"refused parameters: {error}" if isinstance(
+            error, ParameterException) else str(error))
+    except UnknownROSArgsError as error:
+        code = _refuse(name, f"unknown ROS arguments {error}")
+    except RCLError as error:
+        code = _refuse(name, _rcl_message(error))
+    finally:
+        if node is not None:
+            code = max(code, node.close())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def usage(node_class: type[Node], prog: str) -> str:
+    summary = (sys.modules[node_class.__module__].__doc__ or "").strip().splitlines()[0]
+    summary = summary.replace("`", "")
+    return (f"usage: {prog} [--ros-args [-p NAME:=VALUE] [--params-file FILE] "
+            f"[-r FROM:=TO] ...]\n\n{summary}\n\nparameters:\n"
+            f"{parameters_help(node_class.PARAMETERS)}")
+
+
+def ros_arguments_problem(args: list[str]) -> str | None:
+    """What is wrong with the `-p` rules and params files among `args`, in one line, before
+    rcl sees them (rcl says it in a multi-line error with source locations)."""
+    inside = False
+    for index, arg in enumerate(args):
+        if arg == "--ros-args":
+            inside = True
+        elif arg == "--":
+            inside = False
+        elif inside and arg in ("-p", "--param", "--params-file"):
+            if index + 1 >= len(args):
+                return f"{arg} needs a value"
+            value = args[index + 1]
+            problem = _rule_problem(value) if arg != "--params-file" else _file_problem(value)
+            if problem is not None:
+                return problem
+    return None
+
+
+def _rule_problem(rule: str) -> str | None:
+    name, separator, value = rule.partition(":=")
+    if not separator or not name:
+        return f"malformed parameter rule -p {rule!r}: expected NAME:=VALUE"
+    try:
+        yaml.safe_load(value)
+    except yaml.YAMLError as error:
+        return f"malformed value in -p {rule!r}: {_yaml_reason(error)}"
+    return None
+
+
+def _file_problem(path: str) -> str | None:
+    try:
+        content = yaml.safe_load(Path(path).read_text())
+    except OSError as error:
+        return f"cannot read params file {path}: {error.strerror}"
+    except yaml.YAMLError as error:
+        return f"params file {path} is not valid YAML: {_yaml_reason(error)}"
+    if not isinstance(content, dict) or not all(
+            isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict)
+            for section in content.values()):
+        return (f"params file {path} must map node names to "
+                "{ros__parameters: {NAME: VALUE, ...}}")
+    return None
+
+
+def _yaml_reason(error: yaml.YAMLError) -> str:
+    mark = getattr(error, "problem_mark", None)
+    problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+    return f"{problem} (line {mark.line + 1})" if mark is not None else problem
+
+
+def _rcl_message(error: Exception) -> str:
+    """rcl's message without its source locations (", at src/rcl/arguments.c:352")."""
+    return re.sub(r", at \S+:\d+", "", str(error)).strip()
+
+
+def _program(args: list[str], node_class: type[Node]) -> str:
+    """The command as it was typed: pidoc-node, or python -m pidoc_ros.ros.pidoc_node."""
+    prog = Path(args[0]).name if args else ""
+    if prog and not prog.endswith(".py"):
+        return prog
+    module = sys.modules[node_class.__module__]
+    return f"python -m {module.__spec__.name if module.__spec__ else module.__name__}"
+
+
+def _wants_help(args: list[str]) -> bool:
+    before_ros_args = args[:args.index("--ros-args")] if "--ros-args" in args else args
+    return any(arg in ("-h", "--help") for arg in before_ros_args)
+
+
+def _refuse(node_name: str, message: str) -> int:
+    print(f"{node_name}: {' '.join(message.split())}", file=sys.stderr)
+    return EXIT_BAD_START
+

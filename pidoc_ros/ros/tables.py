@@ -1,0 +1,53 @@
+"""Each node's name and parameters, written once: what the nodes declare, what `--help` and
+the README list, and what `pidoc-demo` offers as flags. Plain data over the core's settings,
+with no rclpy, so that a command reads it before it joins (or forks) anything."""
+from __future__ import annotations
+
+import math
+
+from pidoc_ros.core.config import SETTINGS
+from pidoc_ros.core.settings import Setting
+
+# the nodes' default names; `-r __node:=...` renames one
+SIM_NODE, PIDOC_NODE, MONITOR_NODE = "vdp_sim", "pidoc", "pidoc_monitor"
+
+SIM_PARAMETERS = [
+    SETTINGS["mu"].replace(help="nonlinearity mu of x'' - mu (1 - x^2) x' + x = u"),
+    SETTINGS["x0"].replace(help="initial charge x(0)", read_only=True),
+    SETTINGS["v0"].replace(help="initial current x'(0)", read_only=True),
+    Setting("dt", 0.01, "step of simulated time, s", lower=0.0, lower_open=True,
+            read_only=True),
+    Setting("real_time_factor", 1.0, "simulated seconds per wall second; 0 = as fast as "
+            "possible", lower=0.0),
+    Setting("duration", 0.0, "stop stepping after this much simulated time, s; 0 = never",
+            lower=0.0, read_only=True),
+    SETTINGS["noise"].replace(help="relative Gaussian noise on the published charge, "
+                                   "x (1 + noise N(0, 1))"),
+    Setting("seed", 0, "seed of the noise", lower=0, read_only=True),
+    Setting("wait_for_subscribers", 0, "hold the first step until this many subscribers of "
+            "the charge samples have matched", lower=0, read_only=True),
+    Setting("force_timeout", 1.0, "wall seconds without a force message after which the "
+            "force returns to 0", lower=0.0, lower_open=True),
+]
+
+# the pidoc parameters that are settings of the core's PidocConfig, under the same names
+PIDOC_CONFIG_PARAMETERS = ("amplitude", "lam", "layers", "neurons", "max_iter", "reduction",
+                           "data_scale", "dtype", "seed", "threads")
+PIDOC_PARAMETERS = [
+    *(SETTINGS[name] for name in PIDOC_CONFIG_PARAMETERS if name != "threads"),
+    SETTINGS["threads"].replace(read_only=True),
+    Setting("window", 3000, "samples per training window", lower=2),
+    Setting("hop", 3000, "samples between the starts of two windows", lower=1),
+    Setting("x0", math.nan, "position MSE_I pins the first point to; nan = the window's "
+            "first sample", allow_nan=True),
+    Setting("warm_start", True, "start each window from the previous window's weights"),
+    Setting("wait_for_readers", 0, "hold the trained windows until this many readers of the "
+            "trajectories have matched, so that each gets every window", lower=0),
+]
+
+MONITOR_PARAMETERS = [
+    Setting("rmse_warn", 0.25, "rmse_x / Lam above which a comparison is WARN", lower=0.0),
+    Setting("rmse_error", 1.0, "rmse_x / Lam above which a comparison is ERROR", lower=0.0),
+    Setting("output_dir", "", "write window_NNNN.json and .png here; empty = nothing written",
+            read_only=True),
+]

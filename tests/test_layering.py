@@ -1,0 +1,133 @@
+"""The architecture as a test: each layer imports only the layers below it, the pure layers
+never touch ROS, and no module imports itself back through others.
+
+    cli  >  ros  >  online, paper  >  core           sim_node  >  ros, core
+"""
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("pidoc_ros", "sim_node")
+ALLOWED = {                       # a module under the key may import project modules under these
+    "pidoc_ros.core": ("pidoc_ros.core",),
+    "pidoc_ros.online": ("pidoc_ros.core", "pidoc_ros.online"),
+    "pidoc_ros.paper": ("pidoc_ros.core", "pidoc_ros.paper"),
+    "pidoc_ros.ros": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.paper", "pidoc_ros.ros"),
+    "pidoc_ros.cli": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.paper", "pidoc_ros.ros",
+                      "pidoc_ros.cli"),
+    "pidoc_ros": (),
+    "sim_node": ("pidoc_ros.core", "pidoc_ros.ros", "sim_node"),
+}
+PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.paper")
+ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path, module: str) -> set[str]:
+    """Every module `path` imports, at the top or inside a function, relative ones resolved."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{anchor}.{base}" if base else anchor
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+    return found
+
+
+def project_graph(root: Path) -> tuple[dict[str, set[str]], dict[str, Path]]:
+    """Module -> the project modules it imports; module -> its source file."""
+    sources = {module_name(path, root): path for package in PACKAGES
+               for path in (root / package).rglob("*.py")}
+    return {module: {name for name in imports_of(path, module) if name in sources}
+            for module, path in sources.items()}, sources
+
+
+def layer(module: str) -> str:
+    return max((key for key in ALLOWED if module == key or module.startswith(key + ".")),
+               key=len)
+
+
+def violations(root: Path) -> list[str]:
+    graph, sources = project_graph(root)
+    found = []
+    for module, imported in sorted(graph.items()):
+        allowed = ALLOWED[layer(module)]
+        for name in sorted(imported):
+            if not any(name == a or name.startswith(a + ".") for a in allowed):
+                found.append(f"{module} imports {name}")
+        if layer(module) in PURE:
+            for name in sorted(imports_of(sources[module], module)):
+                top = name.split(".")[0]
+                if top in ROS_PACKAGES or top.endswith(("_msgs", "_srvs")):
+                    found.append(f"{module} imports the ROS package {name}")
+    return found
+
+
+def cycles(root: Path) -> list[list[str]]:
+    graph, _ = project_graph(root)
+    found, state = [], {}
+
+    def visit(module, path):
+        state[module] = "open"
+        for name in sorted(graph[module]):
+            if state.get(name) == "open":
+                found.append(path[path.index(name):] + [name])
+            elif name not in state:
+                visit(name, path + [name])
+        state[module] = "done"
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])
+    return found
+
+
+def test_every_import_follows_the_layering():
+    assert violations(ROOT) == []
+
+
+def test_there_are_no_import_cycles():
+    assert cycles(ROOT) == []
+
+
+def test_the_checks_catch_a_core_module_that_imports_rclpy_and_a_cycle(tmp_path):
+    for package in ("pidoc_ros/core", "sim_node"):
+        (tmp_path / package).mkdir(parents=True)
+        (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / "pidoc_ros" / "__init__.py").write_text("")
+    (tmp_path / "pidoc_ros/core/a.py").write_text("import rclpy\nfrom . import b\n")
+    (tmp_path / "pidoc_ros/core/b.py").write_text("from pidoc_ros.core import a\n")
+    (tmp_path / "pidoc_ros/core/c.py").write_text("from sim_node import node\n")
+    (tmp_path / "sim_node/node.py").write_text("")
+    assert violations(tmp_path) == ["pidoc_ros.core.a imports the ROS package rclpy",
+                                    "pidoc_ros.core.c imports sim_node",
+                                    "pidoc_ros.core.c imports sim_node.node"]
+    assert cycles(tmp_path) == [["pidoc_ros.core.a", "pidoc_ros.core.b", "pidoc_ros.core.a"]]
+
+
+@pytest.mark.parametrize("layer_name", PURE)
+def test_the_pure_layers_import_without_rclpy(layer_name):
+    graph, _ = project_graph(ROOT)
+    modules = sorted(m for m in graph if m == layer_name or m.startswith(layer_name + "."))
+    probe = "; ".join([f"import {m}" for m in modules] + [
+        "import sys",
+        "ros = sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy' or "
+        "m.split('.')[0].endswith(('_msgs', '_srvs')))",
+        "print(ros); assert not ros"])
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+    assert done.returncode == 0, done.stdout + done.stderr

@@ -1,0 +1,89 @@
+"""The nodes' command lines, as a user types them: --help, and start-up failures as one line
+on stderr with exit code 2."""
+import os
+import subprocess
+import sys
+
+import pytest
+from rosgraph import NODES
+
+COMMANDS = {"vdp_sim": "pidoc-sim", "pidoc": "pidoc-node", "pidoc_monitor": "pidoc-monitor"}
+
+
+def run(node: str, *args, env=None, timeout=60):
+    return subprocess.run([sys.executable, "-m", NODES[node], *args], capture_output=True,
+                          text=True, timeout=timeout, env=env)
+
+
+@pytest.mark.parametrize("node", sorted(NODES))
+@pytest.mark.parametrize("flag", ["--help", "-h"])
+def test_help_prints_the_parameters_without_joining_a_graph(node, flag):
+    # an impossible domain: joining any graph would fail, so exit 0 proves none was joined
+    done = run(node, flag, env={**os.environ, "ROS_DOMAIN_ID": "300"})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"usage: python -m {NODES[node]} [--ros-args")
+    assert "parameters:" in done.stdout and done.stderr == ""
+
+
+def test_help_lists_every_parameter_with_default_rule_and_meaning():
+    text = run("pidoc", "--help").stdout
+    rows = {line.split()[0]: line for line in text.splitlines()[5:]}
+    assert "3000" in rows["window"] and "an integer >= 2" in rows["window"]
+    assert "samples per training window" in rows["window"]
+    assert ".nan" in rows["x0"] and "read-only" in rows["threads"]
+    assert set(rows) >= {"amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
+                         "reduction", "data_scale", "dtype", "x0", "seed", "warm_start",
+                         "threads"}
+
+
+def one_line_refusal(done) -> str:
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def bad_yaml(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("vdp_sim:\n  ros__parameters:\n    mu: [1.0,\n")
+    return path
+
+
+@pytest.fixture
+def flat_yaml(tmp_path):
+    path = tmp_path / "flat.yaml"
+    path.write_text("mu: 2.0\n")
+    return path
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["-p", "mu:=-1.0"], "vdp_sim: refused parameters:"),
+    (["-p", "dt:=0.0"], "dt: must be a finite number > 0 (got 0.0)"),
+    (["-p", "mu:=abc"], "expecting type 'DOUBLE'"),
+    (["-p", "mu"], "malformed parameter rule -p 'mu': expected NAME:=VALUE"),
+    (["-p", "mu:=[1,"], "malformed value in -p 'mu:=[1,'"),
+    (["-p"], "-p needs a value"),
+    (["--params-file", "{bad_yaml}"], "is not valid YAML"),
+    (["--params-file", "{flat_yaml}"], "must map node names to"),
+    (["--params-file", "/no/such/file.yaml"], "cannot read params file /no/such/file.yaml"),
+    (["--no-such-ros-flag"], "unknown ROS arguments"),
+])
+def test_a_start_up_failure_is_one_line_and_exit_code_2(args, expected, bad_yaml, flat_yaml):
+    args = [arg.format(bad_yaml=bad_yaml, flat_yaml=flat_yaml) for arg in args]
+    line = one_line_refusal(run("vdp_sim", "--ros-args", *args))
+    assert expected in line
+    assert line.startswith("vdp_sim: ")
+
+
+def test_an_unusable_output_directory_is_one_line_and_exit_code_2(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    line = one_line_refusal(run("pidoc_monitor", "--ros-args", "-p",
+                                f"output_dir:={blocker / 'reports'}"))
+    assert line.startswith("pidoc_monitor: output_dir") and "cannot be written" in line
+
+
+def test_a_bad_pidoc_value_is_refused_with_the_core_rule():
+    line = one_line_refusal(run("pidoc", "--ros-args", "-p", "reduction:=max"))
+    assert "reduction: must be one of sum, mean (got 'max')" in line
