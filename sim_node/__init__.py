@@ -1,1 +1,3 @@
-"""The van der Pol circuit: a pure simulation core (`vdp`) and its ROS 2 node (`node`)."""
+"""The simulator of the van der Pol circuit: its LSODA stepper (`vdp`) and the ROS 2 node
+`vdp_sim` (`node`). The circuit's equations are `pidoc_ros.core.plant`; this package builds on
+the `core` and `ros` layers of `pidoc_ros`, and nothing there imports it."""

@@ -1,4 +1,5 @@
 import math
+import re
 
 import numpy as np
 import pytest
@@ -172,3 +173,37 @@ def test_loading_the_kernels_leaves_denormals_alone():
     kernels._library()
     tiny = torch.tensor([1e-38], dtype=torch.float32) * 0.01
     assert tiny.item() > 0.0
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"theta": "short"}, "theta must have shape"),
+    ({"theta": "float64"}, "streams must be a contiguous CPU tensor of torch.float64"),
+    ({"streams": "strided"}, "streams must be a contiguous CPU tensor"),
+    ({"x": "wrong_points"}, "x must have shape (3, 9)"),
+])
+def test_a_kernel_call_that_breaks_the_c_contract_raises_instead_of_crashing(change, message):
+    fused_available()
+    net = TrajectoryNet(2, 5, 0.0, 1.0)
+    theta = net.initial_parameters(0)
+    streams = net.input_streams(torch.linspace(0.0, 1.0, 9)).contiguous()
+    arguments = {"theta": theta, "streams": streams, "x": torch.empty(3, 9)}
+    bad = {"short": theta[:-1], "float64": theta.double(), "wrong_points": torch.empty(3, 8),
+           "strided": torch.empty(3, 18, 1)[:, ::2]}
+    arguments.update({name: bad[kind] for name, kind in change.items()})
+    with pytest.raises(ValueError, match=re.escape(message)):
+        kernels._run(arguments["theta"], net.widths, arguments["streams"], x=arguments["x"])
+
+
+def test_which_path_ran_is_known_and_the_fallback_says_why(monkeypatch, caplog, tmp_path):
+    assert TrajectoryNet(1, 4, 0.0, 1.0).kernel == ("c" if kernels._library() else "torch")
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    kernels._library.cache_clear()
+    try:
+        with caplog.at_level("WARNING"):
+            assert kernels.path(torch.float32) == "torch"
+            assert kernels.path(torch.float64) == "torch"
+        warnings = [r for r in caplog.records if "C kernel is unavailable" in r.getMessage()]
+        assert len(warnings) == 1 and "tensor operations" in warnings[0].getMessage()
+    finally:
+        kernels._library.cache_clear()

@@ -315,6 +315,9 @@ def print_summary(rows, seen: Observed, kids: list[Child]) -> None:
           f"dropped {cell(seen.pidoc.get('samples_dropped'), '.0f')}, windows skipped "
           f"{cell(seen.pidoc.get('windows_skipped'), '.0f')}")
     print("peak memory: " + ", ".join(f"{c.name} {c.peak_rss_kb / 1024:.0f} MiB" for c in kids))
+    paths = sorted({r["kernel"] for r in rows if r["kernel"] is not None})
+    print(f"network computed on the {' and '.join(paths) or '(unknown)'} path "
+          "(c: the CPU kernel; torch: tensor operations, about 3x slower)")
 
 
 def main(argv=None) -> int:

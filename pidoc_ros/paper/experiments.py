@@ -55,5 +55,5 @@ def experiment_configs(name: str, base: PidocConfig) -> dict[str, PidocConfig]:
 
 def paper_tables() -> dict:
     """The paper's |E|, T, L_bar and T_tilde per table and row, with their source."""
-    text = resources.files("pidoc_ros.paper").joinpath("data/paper_tables.json").read_text()
+    text = resources.files("pidoc_ros.paper").joinpath("paper_tables.json").read_text()
     return json.loads(text)
