@@ -1,8 +1,11 @@
 """`vdp_sim`: the van der Pol circuit as a ROS 2 node.
 
 Steps the plant by `dt` of simulated time, paced by `real_time_factor`, and publishes one
-vdp/charge sample per step and the simulated time on /clock; applies the latest vdp/force
-(zero-order hold, back to 0 when none has come for `force_timeout`).
+vdp/charge sample per step and the simulated time on /clock. The applied force is a
+controller's vdp/command plus the external vdp/force (each a zero-order hold, back to 0 when
+none has come for `force_timeout`). With `lockstep` the step after sample k waits for the
+command stamped with sample k's time (up to `lockstep_timeout`, then the last command is held
+and counted as missed). The service vdp_sim/reset starts a new episode from (x0, v0) at t = 0.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from pidoc_ros.core.plant import add_relative_noise
 from pidoc_ros.ros import graph, tables
@@ -41,16 +45,16 @@ class VdpSim(Node):
         self.add_post_set_parameters_callback(self._apply)
         p = parameter_values(self, self.PARAMETERS)
         self._dt, self._duration, self._noise = p["dt"], p["duration"], p["noise"]
-        self._stepper = VdpStepper(p["mu"], p["x0"], p["v0"])
+        self._initial = (p["x0"], p["v0"])
         self._rng = np.random.default_rng(p["seed"])
         self._force_timeout = p["force_timeout"]
+        self._lockstep, self._lockstep_timeout = p["lockstep"], p["lockstep_timeout"]
         self._force, self._force_received = 0.0, -math.inf
-        self._forces_rejected = 0
-        self._step = 0                      # samples published so far; the next is at step * dt
-        self._finished = False
-        self._error: str | None = None
+        self._command, self._command_received, self._command_for = 0.0, -math.inf, None
+        self._forces_rejected = self._commands_rejected = self._commands_missed = 0
+        self._commands_received = self._episodes = 0
         self._waiting_for = p["wait_for_subscribers"]
-        self._set_pacing(p["real_time_factor"])
+        self._start_episode(p["mu"])
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(), graph.PLANT_TASK)
         self._clock_pub = self.create_publisher(Clock, graph.CLOCK, graph.CLOCK_QOS)
@@ -58,6 +62,8 @@ class VdpSim(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                                       graph.DIAGNOSTICS_QOS)
         self.create_subscription(Float64, graph.FORCE, self._on_force, graph.FORCE_QOS)
+        self.create_subscription(JointState, graph.COMMAND, self._on_command, graph.COMMAND_QOS)
+        self.create_service(Trigger, graph.RESET, self._on_reset)
         steady_timer(self, TICK_S, self._tick)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._reported = (time.monotonic(), 0)
@@ -68,6 +74,25 @@ class VdpSim(Node):
     @property
     def samples_published(self) -> int:
         return self._step
+
+    def _start_episode(self, mu: float) -> None:
+        """Time 0, state (x0, v0): the start, and every reset."""
+        self._stepper = VdpStepper(mu, *self._initial)
+        self._step = 0                      # samples published so far; the next is at step * dt
+        self._clock_step = -1               # the step whose time /clock last carried
+        self._answered = None               # lock-step: the stamp waited for, and since when
+        self._finished = False
+        self._error: str | None = None
+        self._set_pacing(self.get_parameter("real_time_factor").value)
+
+    def _on_reset(self, _request, response):
+        self._episodes += 1
+        self._start_episode(self._stepper.mu)
+        self._clock_pub.publish(Clock(clock=to_time(0.0)))
+        self.get_logger().info(f"reset: episode {self._episodes} starts at t = 0 from "
+                               f"({self._initial[0]}, {self._initial[1]})")
+        response.success, response.message = True, f"episode {self._episodes} started"
+        return response
 
     def _set_pacing(self, real_time_factor: float) -> None:
         self._real_time_factor = real_time_factor
@@ -83,6 +108,10 @@ class VdpSim(Node):
                 self._set_pacing(param.value)
             elif param.name == "force_timeout":
                 self._force_timeout = param.value
+            elif param.name == "lockstep":
+                self._lockstep, self._answered = param.value, None
+            elif param.name == "lockstep_timeout":
+                self._lockstep_timeout = param.value
 
     def _on_force(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
@@ -92,6 +121,20 @@ class VdpSim(Node):
             return
         self._force, self._force_received = msg.data, time.monotonic()
 
+    def _on_command(self, msg: JointState) -> None:
+        if len(msg.effort) != 1 or not math.isfinite(msg.effort[0]):
+            self._commands_rejected += 1
+            self.get_logger().warning(f"ignoring a command without one finite effort "
+                                      f"({list(msg.effort)}; {self._commands_rejected} so far)",
+                                      throttle_duration_sec=5.0)
+            return
+        self._commands_received += 1
+        self._command, self._command_received = msg.effort[0], time.monotonic()
+        self._command_for = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self._lockstep and self._answered is not None and \
+                self._command_for == self._answered[0] and self._steps_due(time.monotonic()) > 0:
+            self._lockstep_step()
+
     def _steps_due(self, now: float) -> int:
         if self._real_time_factor == 0.0:
             return sys.maxsize
@@ -99,29 +142,69 @@ class VdpSim(Node):
         return step0 + int((now - wall0) * self._real_time_factor / self._dt) + 1 - self._step
 
     def _tick(self) -> None:
-        """Step as far as the pacing says, within one slice; then /clock once, at the time
-        reached (a clock message per step would only multiply traffic at high rates)."""
-        if self._finished or not self._subscribers_ready():
-            return
-        start = time.monotonic()
-        due, stepped = self._steps_due(start), 0
-        while stepped < due and time.monotonic() - start < SLICE_S:
-            if self._duration and self._step * self._dt > self._duration + 1e-9:
-                self._finished = True
-                self.get_logger().info(f"duration {self._duration} s reached after "
-                                       f"{self._step} samples; stepping stopped")
-                self._status()
-                break
-            if not self._publish_next():
-                break
-            stepped += 1
-        if stepped:
+        """Step as far as the pacing says, within one slice (in lock-step: one step per command,
+        or past `lockstep_timeout`); then /clock once, at the time reached (a clock message per
+        step would only multiply traffic at high rates)."""
+        if not self._finished and self._subscribers_ready():
+            if self._lockstep:
+                self._lockstep_tick()
+            else:
+                self._free_run()
+        if self._step - 1 != self._clock_step and self._step > 0:
+            self._clock_step = self._step - 1
             self._clock_pub.publish(Clock(clock=self._time_reached()))
         self._report(time.monotonic())
 
+    def _free_run(self) -> None:
+        start = time.monotonic()
+        due, stepped = self._steps_due(start), 0
+        while stepped < due and time.monotonic() - start < SLICE_S and self._advance():
+            stepped += 1
+
+    def _lockstep_tick(self) -> None:
+        """The first sample, a command that came while the pacing held it, or a timeout."""
+        now = time.monotonic()
+        if self._answered is None:
+            if self._steps_due(now) > 0:
+                self._lockstep_step()
+        elif self._command_for == self._answered[0]:
+            if self._steps_due(now) > 0:
+                self._lockstep_step()
+        elif now - self._answered[1] > self._lockstep_timeout:
+            if self._duration_reached():          # no next step to wait for
+                self._advance()
+                return
+            self._commands_missed += 1
+            self.get_logger().warning(f"no command for t = {self._time_reached_s():.4f} s within "
+                                      f"{self._lockstep_timeout:g} s; holding the last one "
+                                      f"({self._commands_missed} missed)",
+                                      throttle_duration_sec=5.0)
+            self._lockstep_step()
+
+    def _lockstep_step(self) -> None:
+        if self._advance():
+            stamp = self._time_reached()
+            self._answered = ((stamp.sec, stamp.nanosec), time.monotonic())
+
+    def _advance(self) -> bool:
+        """The next sample, while the duration allows; False once stepping has stopped."""
+        if self._duration_reached():
+            self._finished = True
+            self.get_logger().info(f"duration {self._duration} s reached after "
+                                   f"{self._step} samples; stepping stopped")
+            self._status()
+            return False
+        return self._publish_next()
+
+    def _duration_reached(self) -> bool:
+        return bool(self._duration) and self._step * self._dt > self._duration + 1e-9
+
+    def _time_reached_s(self) -> float:
+        return max(self._step - 1, 0) * self._dt
+
     def _time_reached(self):
         """The simulated time of the latest sample, as a stamp."""
-        return to_time(max(self._step - 1, 0) * self._dt)
+        return to_time(self._time_reached_s())
 
     def _subscribers_ready(self) -> bool:
         if not self._waiting_for:
@@ -135,11 +218,19 @@ class VdpSim(Node):
         self._set_pacing(self._real_time_factor)
         return True
 
+    def _applied_force(self) -> float:
+        """The controller's command plus the external force, each while it is fresh (in
+        lock-step the command is always the last one: a missed one is held)."""
+        now = time.monotonic()
+        force = self._force if now - self._force_received <= self._force_timeout else 0.0
+        if self._lockstep or now - self._command_received <= self._force_timeout:
+            force += self._command
+        return force
+
     def _publish_next(self) -> bool:
         force = 0.0
         if self._step > 0:
-            if time.monotonic() - self._force_received <= self._force_timeout:
-                force = self._force
+            force = self._applied_force()
             try:
                 self._stepper.advance_to(self._step * self._dt, force)
             except (RuntimeError, ValueError) as error:
@@ -164,7 +255,11 @@ class VdpSim(Node):
         values = {"state": state, "t": self._step * self._dt,
                   "samples_published": self._step, "mu": self._stepper.mu,
                   "real_time_factor": self._real_time_factor, "force": self._force,
-                  "forces_rejected": self._forces_rejected}
+                  "forces_rejected": self._forces_rejected, "command": self._command,
+                  "commands_received": self._commands_received,
+                  "commands_rejected": self._commands_rejected,
+                  "commands_missed": self._commands_missed, "lockstep": self._lockstep,
+                  "episode": self._episodes}
         level, message = ("ERROR", self._error) if self._error else ("OK", state)
         self._diagnostics_pub.publish(diagnostic_array(
             self._time_reached(), [diagnostic_status(self._status_name, level, message, values)]))

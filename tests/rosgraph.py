@@ -15,7 +15,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 NODES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
-         "pidoc_monitor": "pidoc_ros.ros.monitor_node"}
+         "pidoc_monitor": "pidoc_ros.ros.monitor_node",
+         "vdp_controller": "pidoc_ros.ros.controller_node"}
 
 
 def ros_args(namespace: str | None = None, **params) -> list[str]:

@@ -101,3 +101,24 @@ def test_loss_terms_on_explicit_arrays():
     assert terms.nn.item() == pytest.approx((2 - 0.5) ** 2 + (2 - 1.0) ** 2)
     assert terms.ic.item() == pytest.approx(0.25)
     assert terms.desired.item() == pytest.approx((-0.5 - 1.0) ** 2 + (0.0 - 1.0) ** 2)
+
+
+def test_the_paper_form_scores_any_phase_of_the_right_frequency_zero_the_decoupled_does_not():
+    t = torch.linspace(0.0, 30.0, 3000, dtype=torch.float64)
+    shifted = 2.0 * torch.sin(t - 1.0)            # x'' + x = 0, but 1 s late
+    trajectory = torch.stack([shifted, 2.0 * torch.cos(t - 1.0), -shifted])
+    x_desired, _, x_ddot_desired = desired_trajectory(t, 2.0)
+    args = (trajectory, shifted, 0.0, (x_desired, x_ddot_desired), 1.0, "mean")
+    assert float(loss_terms(*args, desired_loss="paper").desired) == pytest.approx(0.0,
+                                                                                 abs=1e-20)
+    decoupled = float(loss_terms(*args, desired_loss="decoupled").desired)
+    position = float(torch.mean((x_desired - shifted) ** 2))
+    assert decoupled == pytest.approx(2 * position) and decoupled > 1.0
+
+
+def test_desired_loss_is_a_setting_refused_when_unknown():
+    from pidoc_ros.core.config import ConfigError
+
+    assert PidocConfig().desired_loss == "paper"
+    with pytest.raises(ConfigError, match="desired_loss must be one of paper, decoupled"):
+        PidocConfig(desired_loss="both")

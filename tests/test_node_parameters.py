@@ -8,12 +8,14 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
+from pidoc_ros.ros.controller_node import VdpController
 from pidoc_ros.ros.monitor_node import PidocMonitor
 from pidoc_ros.ros.pidoc_node import PidocNode
 from pidoc_ros.ros.runner import StartupError
 from sim_node.node import VdpSim
 
-NODES = {"vdp_sim": VdpSim, "pidoc": PidocNode, "pidoc_monitor": PidocMonitor}
+NODES = {"vdp_sim": VdpSim, "pidoc": PidocNode, "pidoc_monitor": PidocMonitor,
+         "vdp_controller": VdpController}
 
 
 @pytest.fixture
@@ -51,6 +53,10 @@ def make_node(context):
     ("pidoc", {"x0": math.inf}, "x0: must be a number or nan (got inf)"),
     ("pidoc", {"window": "many"}, "expecting type 'INTEGER'"),
     ("pidoc_monitor", {"rmse_warn": 2.0, "rmse_error": 1.0}, "rmse_warn must be <= rmse_error"),
+    ("vdp_controller", {"law": "bang_bang"}, "law: must be one of off, feedforward, pd, ff_pd, "
+                                            "feedback_linearization (got 'bang_bang')"),
+    ("vdp_controller", {"kp": -1.0}, "kp out of range"),
+    ("vdp_sim", {"lockstep_timeout": 0.0}, "lockstep_timeout: must be a finite number > 0"),
 ])
 def test_invalid_values_are_refused_at_start_up_with_the_rule(make_node, node, overrides,
                                                                 reason):
@@ -81,6 +87,9 @@ def test_an_unusable_output_directory_is_a_start_up_error(make_node, tmp_path):
     ("vdp_sim", "dt", 0.02, "read-only"),
     ("pidoc_monitor", "rmse_warn", 5.0, "rmse_warn must be <= rmse_error"),
     ("pidoc_monitor", "output_dir", "/tmp/elsewhere", "read-only"),
+    ("vdp_controller", "reference", "pidoc", "reference: must be one of desired, trajectory"),
+    ("vdp_controller", "u_max", -1.0, "out of range"),
+    ("vdp_controller", "reference_topic", "other", "read-only"),
 ])
 def test_invalid_values_are_refused_at_run_time_with_the_reason(make_node, node, name, value,
                                                                 reason):
@@ -100,6 +109,14 @@ def test_valid_values_apply_at_run_time(make_node):
     assert pidoc.get_parameter("lam").value == math.inf
     assert sim.set_parameters([Parameter("mu", value=2.5)])[0].successful
     assert sim.get_parameter("mu").value == 2.5
+
+
+def test_controller_gains_and_law_change_at_run_time(make_node):
+    controller = make_node("vdp_controller")
+    results = controller.set_parameters([Parameter("law", value="pd"),
+                                         Parameter("kp", value=9.0)])
+    assert all(r.successful for r in results)
+    assert controller._law == "pd" and controller._gains.kp == 9.0
 
 
 def test_defaults_are_the_benchmark(make_node):

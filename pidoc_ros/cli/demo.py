@@ -66,7 +66,8 @@ def _parent_death_signal() -> None:
 
 DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
 DEMO_PIDOC = ("amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
-              "reduction", "data_scale", "dtype", "seed", "warm_start", "threads")
+              "reduction", "data_scale", "desired_loss", "dtype", "seed", "warm_start",
+              "threads")
 DEMO_DEFAULTS = {
     "dt": PAPER_DT,                 # the first window is the paper's grid
     "real_time_factor": 3.0,        # a window fills in 10 s, about as long as it trains

@@ -11,6 +11,7 @@ MACHINE_EPSILON = sys.float_info.epsilon
 REDUCTIONS = ("sum", "mean")
 DATA_SCALES = ("2/Lam", "1/Lam")
 DTYPES = ("float32", "float64")
+DESIRED_LOSSES = ("paper", "decoupled")
 
 
 class ConfigError(ValueError):
@@ -45,6 +46,10 @@ class PidocConfig:
                                      "samples", choices=REDUCTIONS)
     data_scale: str = _setting("2/Lam", "factor on x_pred in MSE_NN: 2/Lam (reference runs) "
                                         "or 1/Lam (paper text)", choices=DATA_SCALES)
+    desired_loss: str = _setting("paper", "MSE_D as published, one square of (x_D - x) + "
+                                          "(x_D'' - x''), or decoupled: the two squared "
+                                          "apart (a named improvement)",
+                                 choices=DESIRED_LOSSES)
     # the network
     layers: int = _setting(6, "hidden tanh layers", lower=1)
     neurons: int = _setting(30, "neurons per hidden layer", lower=1)

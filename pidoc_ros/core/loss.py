@@ -2,10 +2,14 @@
 
     MSE_NN = red |x_data - s x|^2               fit the free plant, scaled to the amplitude
     MSE_I  = |x(t_0) - x_initial|^2              pin the first point
-    MSE_D  = red |(x_D'' - x'') + (x_D - x)|^2   the desired trajectory's residual
+    MSE_D  = red |(x_D'' - x'') + (x_D - x)|^2   the desired trajectory's residual (paper)
+    MSE_D  = red |x_D - x|^2 + red |x_D'' - x''|^2  (decoupled: a named improvement)
 
 red is a sum (the reference code, the default) or a mean (the paper's text). lam = inf keeps
-MSE_D alone, as the paper defines it; lam = 0 drops it.
+MSE_D alone, as the paper defines it; lam = 0 drops it. The paper's one square of a sum lets
+the two residuals cancel: any x with x'' + x = x_D'' + x_D = 0, e.g. a sine of the right
+frequency but any phase, scores zero, which is why PIDOC's output keeps the free plant's
+timing. The decoupled form penalises each residual on its own.
 """
 from __future__ import annotations
 
@@ -33,7 +37,7 @@ class LossTerms(NamedTuple):
 
 def loss_terms(trajectory: torch.Tensor, x_data: torch.Tensor, x_initial: float,
                desired: tuple[torch.Tensor, torch.Tensor], data_factor: float,
-               reduction: str) -> LossTerms:
+               reduction: str, desired_loss: str = "paper") -> LossTerms:
     """The three terms for a (3, N) trajectory (x, x', x'') on the window's samples.
 
     `desired` is (x_D, x_D'') on the same samples; the first sample is t_0.
@@ -42,7 +46,12 @@ def loss_terms(trajectory: torch.Tensor, x_data: torch.Tensor, x_initial: float,
     x, x_ddot = trajectory[0], trajectory[2]
     x_desired, x_ddot_desired = desired
     data_misfit = x_data - data_factor * x
-    residual = (x_ddot_desired - x_ddot) + (x_desired - x)
+    position, curvature = x_desired - x, x_ddot_desired - x_ddot
+    if desired_loss == "paper":
+        residual = curvature + position
+        desired_term = reduce(residual * residual)
+    else:
+        desired_term = reduce(position * position) + reduce(curvature * curvature)
     return LossTerms(nn=reduce(data_misfit * data_misfit),
                      ic=(x[0] - x_initial) ** 2,
-                     desired=reduce(residual * residual))
+                     desired=desired_term)

@@ -87,7 +87,7 @@ class PidocProblem:
     def terms(self, theta: torch.Tensor) -> LossTerms:
         trajectory = self.net(theta, self._streams)
         return loss_terms(trajectory, self._x_data, self._x_initial, self._desired,
-                          self.cfg.data_factor, self.cfg.reduction)
+                          self.cfg.data_factor, self.cfg.reduction, self.cfg.desired_loss)
 
     def loss_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """What L-BFGS-B calls: the loss and its gradient, in float64 numpy."""

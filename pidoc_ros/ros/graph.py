@@ -14,6 +14,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # topics and services
 CHARGE = "vdp/charge"                # sensor_msgs/JointState, one per simulated step
 FORCE = "vdp/force"                  # std_msgs/Float64, external forcing u
+COMMAND = "vdp/command"              # sensor_msgs/JointState: a controller's u, stamped with
+                                     # the time of the sample it answers
+RESET = "vdp_sim/reset"              # std_srvs/Trigger: a new episode from (x0, v0) at t = 0
 CONTROL = "pidoc/control"            # trajectory_msgs/JointTrajectory, per trained window
 DESIRED = "pidoc/desired"            # trajectory_msgs/JointTrajectory, x_D on the same samples
 CANCEL = "pidoc/cancel"              # std_srvs/Trigger: stop the training run in progress
@@ -27,6 +30,7 @@ PLANT_TASK = "plant"
 TRAINING_TASK = "training"
 CONTROL_TASK = "control vs desired"
 FREE_PLANT_TASK = "free plant vs desired"
+CONTROLLER_TASK = "control"
 
 
 def status_name(node: str, task: str) -> str:
@@ -44,9 +48,17 @@ RESULT_READER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 # reader between two of its turns on the executor.
 SAMPLE_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
-# Forcing: the newest few commands; a zero-order hold uses only the latest.
+# Forcing: the newest few; a zero-order hold uses only the latest.
 FORCE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Commands: reliable and deep as the samples they answer, so that a lock-step simulator never
+# waits for a command that a full queue dropped.
+COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
 # As rclcpp's ClockQoS: only the newest time matters, and a late one is worthless.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-# Status: reliable, so that a reader that counts (the demo, a test) misses none in a burst.
-DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Status: reliable, so that a reader that counts (the demo, a test) misses none in a burst,
+# and transient local, so that a reader that matched a busy node late (discovery of a
+# simulator at full speed has taken seconds) still gets its latest statuses. Readers with the
+# default volatile durability match too.
+DIAGNOSTICS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -66,7 +66,7 @@ class PidocNode(Node):
         values = parameter_values(self, self.PARAMETERS)
         self._windower = Windower(values["window"], values["hop"])
         self._worker = TrainingWorker()
-        self._last = None                       # the latest Outcome
+        self._last = None               # the latest Outcome reported: published, or failed
         self._published = 0
         self._published_at = -math.inf
         self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
@@ -120,10 +120,10 @@ class PidocNode(Node):
         one would overwrite what a slow reader has not taken yet."""
         while not self._worker.outcomes.empty():
             outcome = self._worker.outcomes.get_nowait()
-            self._last = outcome
             if outcome.error is None:
                 self._unsent.append(outcome)
                 continue
+            self._last = outcome
             log = self.get_logger().warning if outcome.error == "cancelled" else \
                 self.get_logger().error
             log(f"{_span(outcome)}: {outcome.error}; nothing published")
@@ -159,6 +159,7 @@ class PidocNode(Node):
         self._desired_pub.publish(trajectory_msg(window.t, desired))
         self._published += 1
         self._published_at = time.monotonic()
+        self._last = outcome
         terms = result.loss_terms
         self.get_logger().info(
             f"{_span(outcome)}: {result.iterations} iterations, loss {result.final_loss:.6g} "

@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 
 from pidoc_ros.core.config import SETTINGS
+from pidoc_ros.core.control import LAWS, Gains
 from pidoc_ros.core.settings import Setting
 
 # the nodes' default names; `-r __node:=...` renames one
 SIM_NODE, PIDOC_NODE, MONITOR_NODE = "vdp_sim", "pidoc", "pidoc_monitor"
+CONTROLLER_NODE = "vdp_controller"
 
 SIM_PARAMETERS = [
     SETTINGS["mu"].replace(help="nonlinearity mu of x'' - mu (1 - x^2) x' + x = u"),
@@ -26,13 +28,17 @@ SIM_PARAMETERS = [
     Setting("seed", 0, "seed of the noise", lower=0, read_only=True),
     Setting("wait_for_subscribers", 0, "hold the first step until this many subscribers of "
             "the charge samples have matched", lower=0, read_only=True),
-    Setting("force_timeout", 1.0, "wall seconds without a force message after which the "
-            "force returns to 0", lower=0.0, lower_open=True),
+    Setting("force_timeout", 1.0, "wall seconds without a force (or, without lock-step, a "
+            "command) after which it returns to 0", lower=0.0, lower_open=True),
+    Setting("lockstep", False, "after each sample, wait for the controller's command for it "
+            "before the next step, so that a closed-loop result does not depend on CPU load"),
+    Setting("lockstep_timeout", 1.0, "wall seconds a lock-step waits for a command; past it "
+            "the last command is held and counted as missed", lower=0.0, lower_open=True),
 ]
 
 # the pidoc parameters that are settings of the core's PidocConfig, under the same names
 PIDOC_CONFIG_PARAMETERS = ("amplitude", "lam", "layers", "neurons", "max_iter", "reduction",
-                           "data_scale", "dtype", "seed", "threads")
+                           "data_scale", "desired_loss", "dtype", "seed", "threads")
 PIDOC_PARAMETERS = [
     *(SETTINGS[name] for name in PIDOC_CONFIG_PARAMETERS if name != "threads"),
     SETTINGS["threads"].replace(read_only=True),
@@ -50,4 +56,19 @@ MONITOR_PARAMETERS = [
     Setting("rmse_error", 1.0, "rmse_x / Lam above which a comparison is ERROR", lower=0.0),
     Setting("output_dir", "", "write window_NNNN.json and .png here; empty = nothing written",
             read_only=True),
+]
+
+CONTROLLER_PARAMETERS = [
+    Setting("law", "feedback_linearization", "the control law (README, 'The closed loop')",
+            choices=tuple(LAWS)),
+    Setting("reference", "desired", "desired: amplitude sin t; trajectory: the latest "
+            "trajectory on reference_topic", choices=("desired", "trajectory")),
+    SETTINGS["amplitude"].replace(help="Lam of the desired reference amplitude sin t"),
+    Setting("kp", Gains.kp, "proportional gain on e = r - x", lower=0.0),
+    Setting("kd", Gains.kd, "derivative gain on e' = r' - x'", lower=0.0),
+    Setting("mu_model", Gains.mu_model, "the model's mu in feedforward and feedback "
+            "linearisation", lower=0.0),
+    Setting("u_max", Gains.u_max, "saturation |u| <= u_max; 0 = none", lower=0.0),
+    Setting("reference_topic", "pidoc/control", "the JointTrajectory followed when "
+            "reference = trajectory", read_only=True),
 ]

@@ -1,0 +1,138 @@
+"""`vdp_controller`: answers every vdp/charge sample with a force on vdp/command.
+
+The law and the references are `pidoc_ros.core.control`; this node only turns the sample into
+(t, x, x'), the latest trajectory on `reference_topic` into a `TrajectoryReference`, and the
+force into a command stamped with the sample's time (what a lock-step simulator waits for).
+Outside a trajectory's span it applies no force and counts the sample as reference_missing.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from pidoc_ros.core.control import (
+    Gains,
+    Reference,
+    TrajectoryReference,
+    control,
+    desired_reference,
+)
+
+from . import graph, tables
+from .diagnostics import diagnostic_array, diagnostic_status
+from .messages import seconds, trajectory_arrays
+from .parameters import declare_parameters, parameter_values
+from .runner import EXIT_OK, run_node, steady_timer
+
+STATUS_PERIOD_S = 1.0
+LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
+
+
+class VdpController(Node):
+    NAME = tables.CONTROLLER_NODE
+    PARAMETERS = tables.CONTROLLER_PARAMETERS
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NAME, **kwargs)
+        declare_parameters(self, self.PARAMETERS)
+        self.add_post_set_parameters_callback(lambda _params: self._read_parameters())
+        self._read_parameters()
+        self._trajectory: TrajectoryReference | None = None
+        self._answered = self._saturations = self._reference_missing = 0
+        self._samples_dropped = self._trajectories_rejected = 0
+        self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self._status_name = graph.status_name(self.get_fully_qualified_name(),
+                                              graph.CONTROLLER_TASK)
+        self._command_pub = self.create_publisher(JointState, graph.COMMAND, graph.COMMAND_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
+                                                      graph.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
+        reference_topic = self.get_parameter("reference_topic").value
+        self.create_subscription(JointTrajectory, reference_topic, self._on_trajectory,
+                                 graph.RESULT_READER_QOS)
+        steady_timer(self, STATUS_PERIOD_S, self._status)
+        self.get_logger().info(
+            f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
+            f"{self.resolve_topic_name(graph.COMMAND)}, reference {self._reference}"
+            + (f" ({self.resolve_topic_name(reference_topic)})"
+               if self._reference == "trajectory" else f" ({self._amplitude:g} sin t)"))
+
+    def _read_parameters(self) -> None:
+        values = parameter_values(self, self.PARAMETERS)
+        self._law, self._reference, self._amplitude = (values["law"], values["reference"],
+                                                       values["amplitude"])
+        self._gains = Gains(values["kp"], values["kd"], values["mu_model"], values["u_max"])
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            t, values = trajectory_arrays(msg)
+            self._trajectory = TrajectoryReference(t, *values)
+        except (ValueError, IndexError) as error:
+            self._trajectories_rejected += 1
+            self.get_logger().warning(f"ignoring a reference trajectory: {error}")
+
+    def _on_sample(self, msg: JointState) -> None:
+        started = time.perf_counter()
+        if graph.JOINT not in msg.name:
+            self._samples_dropped += 1
+            return
+        joint = msg.name.index(graph.JOINT)
+        if len(msg.position) <= joint or len(msg.velocity) <= joint or not (
+                math.isfinite(msg.position[joint]) and math.isfinite(msg.velocity[joint])):
+            self._samples_dropped += 1
+            return
+        u = self._force(seconds(msg.header.stamp), msg.position[joint], msg.velocity[joint])
+        command = JointState(name=[graph.JOINT], effort=[u])
+        command.header.stamp = msg.header.stamp
+        self._command_pub.publish(command)
+        self._answered += 1
+        self._latencies.append(time.perf_counter() - started)
+
+    def _force(self, t: float, x: float, x_dot: float) -> float:
+        ref = self._reference_at(t)
+        if ref is None:
+            self._reference_missing += 1
+            return 0.0
+        u, saturated = control(self._law, ref, x, x_dot, self._gains)
+        self._saturations += saturated
+        return u
+
+    def _reference_at(self, t: float) -> Reference | None:
+        if self._reference == "desired":
+            return desired_reference(t, self._amplitude)
+        return self._trajectory.at(t) if self._trajectory is not None else None
+
+    def _status(self) -> None:
+        latencies = np.array(self._latencies) * 1e3
+        values = {"law": self._law, "reference": self._reference,
+                  "samples_answered": self._answered, "samples_dropped": self._samples_dropped,
+                  "saturations": self._saturations, "reference_missing": self._reference_missing,
+                  "trajectories_rejected": self._trajectories_rejected,
+                  "latency_p50_ms": float(np.percentile(latencies, 50)) if latencies.size
+                  else math.nan,
+                  "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size
+                  else math.nan}
+        level = "WARN" if self._reference_missing or self._samples_dropped else "OK"
+        self._diagnostics_pub.publish(diagnostic_array(
+            self.get_clock().now().to_msg(),
+            [diagnostic_status(self._status_name, level, f"{self._law}, {self._reference}",
+                               values)]))
+
+    def close(self) -> int:
+        return EXIT_OK
+
+
+def main(args=None) -> int:
+    return run_node(VdpController, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
