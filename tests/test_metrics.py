@@ -3,7 +3,13 @@ import math
 import numpy as np
 import pytest
 
-from pidoc_ros.core.metrics import paper_error_as_published, period, phase_lag, trajectory_metrics
+from pidoc_ros.core.metrics import (
+    paper_error_as_published,
+    period,
+    phase_lag,
+    plant_tracking,
+    trajectory_metrics,
+)
 
 T = np.linspace(0.0, 10 * math.pi, 3000)     # whole periods: RMS values in closed form
 
@@ -56,3 +62,15 @@ def test_relative_error_skips_the_zeros_of_the_desired_trajectory():
     x = 2.0 * np.sin(T) * 1.1
     metrics = trajectory_metrics(T, x, 2.2 * np.cos(T), -x, 2.0)
     assert metrics["abs_mean_rel_error"] == pytest.approx(0.1, rel=1e-9)
+
+
+def test_plant_tracking_measures_after_the_first_period_and_the_whole_effort():
+    t = np.linspace(0.0, 12.0, 1201)
+    x = 2.0 * np.sin(t) + np.where(t < 2 * np.pi, 1.0, 0.01)      # off at first, then close
+    effort = np.where(t < 1.0, 3.0, -1.0)
+    figures = plant_tracking(t, x, effort, 2.0)
+    assert figures["plant_rmse_x"] == pytest.approx(0.01)
+    assert figures["plant_max_abs_error"] == pytest.approx(0.01)
+    assert figures["effort_max"] == 3.0
+    assert figures["effort_rms"] == pytest.approx(np.sqrt(np.mean(effort ** 2)))
+    assert np.isnan(plant_tracking(t[:100], x[:100], effort[:100], 2.0)["plant_rmse_x"])

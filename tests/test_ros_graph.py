@@ -147,6 +147,8 @@ def test_diagnostics_carry_the_documented_keys(graph):
     assert float(control["amplitude_desired"]) == pytest.approx(AMPLITUDE)
     assert int(plant["points"]) == WINDOW
     assert math.isnan(float(plant["rmse_xddot"]))
+    assert {"plant_rmse_x", "plant_max_abs_error", "effort_rms", "effort_max"} <= set(plant)
+    assert plant["effort_max"] == "0"                    # the free plant: no force
     sim = statuses(messages, "vdp_sim: plant")[-1]
     assert {"state", "t", "samples_published", "mu", "real_time_factor"} <= set(sim)
 

@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.files import to_json, write_whole
-from pidoc_ros.core.metrics import trajectory_metrics
+from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
@@ -53,7 +53,7 @@ class PidocMonitor(Node):
         self._control_status = graph.status_name(name, graph.CONTROL_TASK)
         self._plant_status = graph.status_name(name, graph.FREE_PLANT_TASK)
         self._plant_t: list[float] = []
-        self._plant: list[tuple[float, float]] = []
+        self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
         self._desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._pending_control: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         # matched pairs whose plant samples are still on their way: start -> (pair, since)
@@ -81,7 +81,8 @@ class PidocMonitor(Node):
             self._plant_t.clear()
             self._plant.clear()
         self._plant_t.append(t)
-        self._plant.append((msg.position[0], msg.velocity[0]))
+        self._plant.append((msg.position[0], msg.velocity[0],
+                            msg.effort[0] if len(msg.effort) else 0.0))
         if len(self._plant_t) > PLANT_HISTORY:
             del self._plant_t[:PLANT_HISTORY // 10], self._plant[:PLANT_HISTORY // 10]
         if self._awaiting_plant:
@@ -129,8 +130,9 @@ class PidocMonitor(Node):
         lo = bisect.bisect_left(self._plant_t, t[0] - 1e-9)
         hi = bisect.bisect_right(self._plant_t, t[-1] + 1e-9)
         plant_t = np.array(self._plant_t[lo:hi])
-        plant = np.array(self._plant[lo:hi]).reshape(-1, 2).T
-        plant_metrics = trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude) \
+        plant = np.array(self._plant[lo:hi]).reshape(-1, 3).T
+        plant_metrics = {**trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude),
+                         **plant_tracking(plant_t, plant[0], plant[2], amplitude)} \
             if plant_t.size >= 2 else None
         common = {"window_start_s": start, "window_end_s": float(t[-1]), "points": len(t),
                   "amplitude_desired": amplitude}
