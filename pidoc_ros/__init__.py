@@ -3,7 +3,7 @@
 The folders are the layers; each imports only the ones below it (tests/test_layering.py):
 
     cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-echo
-    ros      the graph contract and the nodes pidoc and pidoc_monitor (rclpy lives here)
+    ros      the graph contract and the nodes pidoc, pidoc_monitor, vdp_controller (rclpy)
     online   windows of a sample stream, training beside an executor      (no rclpy)
     paper    the paper's experiments, sweep, report and figures           (no rclpy)
     core     settings, plant model, network and kernel, loss, training, metrics (no rclpy)
