@@ -73,11 +73,15 @@ def test_a_graph_on_another_plant_keeps_its_own_figures(graphs):
 
 @pytest.mark.parametrize("namespace", list(PLANTS))
 def test_each_pidoc_takes_every_sample_of_its_own_sim_and_no_other(graphs, namespace):
+    def done(status):
+        return status.get("samples_accepted") == str(SAMPLES) and \
+            status.get("windows_published") == str(WINDOWS)
+
     def counted(messages):
         sims = statuses(messages, name_in(namespace, "vdp_sim", PLANT_TASK))
         return any(s.get("samples_published") == str(SAMPLES) for s in sims) and any(
-            s.get("samples_accepted") == str(SAMPLES)
-            for s in statuses(messages, name_in(namespace, "pidoc", TRAINING_TASK)))
-    messages = graphs.wait_for(counted, 20, f"{SAMPLES} samples published and accepted")
-    pidoc = statuses(messages, name_in(namespace, "pidoc", TRAINING_TASK))[-1]
-    assert pidoc["samples_dropped"] == "0" and pidoc["windows_published"] == str(WINDOWS)
+            done(s) for s in statuses(messages, name_in(namespace, "pidoc", TRAINING_TASK)))
+    messages = graphs.wait_for(counted, 20, f"{SAMPLES} samples published, accepted, trained")
+    pidoc = [s for s in statuses(messages, name_in(namespace, "pidoc", TRAINING_TASK))
+             if done(s)][-1]
+    assert pidoc["samples_dropped"] == "0"
