@@ -66,7 +66,6 @@ class VdpSim(Node):
         self.create_service(Trigger, graph.RESET, self._on_reset)
         steady_timer(self, TICK_S, self._tick)
         steady_timer(self, STATUS_PERIOD_S, self._status)
-        self._reported = (time.monotonic(), 0)
         self.get_logger().info(
             f"simulating mu={p['mu']} from ({p['x0']}, {p['v0']}), dt={self._dt} s, "
             f"real_time_factor={self._real_time_factor}")
@@ -83,6 +82,7 @@ class VdpSim(Node):
         self._answered = None               # lock-step: the stamp waited for, and since when
         self._finished = False
         self._error: str | None = None
+        self._reported = (time.monotonic(), 0)
         self._set_pacing(self.get_parameter("real_time_factor").value)
 
     def _on_reset(self, _request, response):
@@ -271,7 +271,6 @@ class VdpSim(Node):
             self.get_logger().info(f"t = {self._step * self._dt:.2f} s, {self._step} samples "
                                    f"published ({rate:.0f}/s)")
             self._reported = (now, self._step)
-
 
     def close(self) -> int:
         """Non-zero when the integrator failed during the run."""

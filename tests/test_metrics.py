@@ -74,3 +74,14 @@ def test_plant_tracking_measures_after_the_first_period_and_the_whole_effort():
     assert figures["effort_max"] == 3.0
     assert figures["effort_rms"] == pytest.approx(np.sqrt(np.mean(effort ** 2)))
     assert np.isnan(plant_tracking(t[:100], x[:100], effort[:100], 2.0)["plant_rmse_x"])
+
+
+def test_plant_tracking_against_the_reference_in_force_only_where_there_was_one():
+    t = np.linspace(0.0, 12.0, 1201)
+    reference = 1.5 * np.sin(t)
+    x = reference + 0.02
+    reference[t > 10.0] = np.nan                      # the reference ran out
+    x[t > 10.0] = 5.0                                 # what the plant did then does not count
+    figures = plant_tracking(t, x, np.zeros_like(t), 2.0, reference)
+    assert figures["plant_reference_rmse_x"] == pytest.approx(0.02)
+    assert np.isnan(plant_tracking(t, x, np.zeros_like(t), 2.0)["plant_reference_rmse_x"])

@@ -141,7 +141,7 @@ def test_diagnostics_carry_the_documented_keys(graph):
     assert pidoc["kernel"] in ("c", "torch")
     assert int(pidoc["iterations"]) <= 40
     control = statuses(messages, "pidoc_monitor: control vs desired")[0]
-    plant = statuses(messages, "pidoc_monitor: free plant vs desired")[0]
+    plant = statuses(messages, "pidoc_monitor: plant vs desired")[0]
     for status in (control, plant):
         assert METRIC_KEYS | {"window_start_s", "window_end_s", "points"} <= set(status)
     assert float(control["amplitude_desired"]) == pytest.approx(AMPLITUDE)

@@ -1,18 +1,16 @@
-"""`pidoc-demo`: the three nodes as separate processes, one consistent set of parameters.
+"""`pidoc-demo`: the nodes as separate processes, one consistent set of parameters.
 
 Starts pidoc_monitor, pidoc and vdp_sim in their own ROS domain with localhost discovery,
 follows /diagnostics until N windows are trained and measured (or a timeout, or a node
 dies), prints a summary, and shuts every process down: SIGINT, then SIGTERM, then kill.
-Each child also gets SIGTERM from the kernel should the demo itself die.
+Each child also gets SIGTERM from the kernel should the demo itself die. With
+`--closed-loop`, vdp_controller joins them and the demo runs episodes (`closed_loop`).
 """
 from __future__ import annotations
 
 import argparse
-import ctypes
-import math
 import os
 import signal
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -23,31 +21,12 @@ from pidoc_ros.core.files import to_json
 from pidoc_ros.ros import tables
 
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
+from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 FINAL_COUNT_WAIT_S = 2.0
 PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
-PR_SET_PDEATHSIG = 1
-STOP_GRACE_S = (5.0, 3.0)           # after SIGINT, then after SIGTERM
-
-
-@dataclass
-class Child:
-    name: str
-    command: list[str]
-    log_path: Path
-    process: subprocess.Popen | None = None
-    peak_rss_kb: int = 0
-    exit_code: int | None = None
-
-    def sample_memory(self) -> None:
-        try:
-            status = Path(f"/proc/{self.process.pid}/status").read_text()
-        except OSError:
-            return
-        for line in status.splitlines():
-            if line.startswith("VmHWM:"):
-                self.peak_rss_kb = max(self.peak_rss_kb, int(line.split()[1]))
 
 
 @dataclass
@@ -56,12 +35,6 @@ class Observed:
     training: dict[float, dict] = field(default_factory=dict)
     pidoc: dict = field(default_factory=dict)
     sim: dict = field(default_factory=dict)
-
-
-def _parent_death_signal() -> None:
-    """In the child before exec: a new session, and SIGTERM when the demo dies."""
-    os.setsid()
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
@@ -83,6 +56,8 @@ def _demo_settings(table, names) -> list:
 
 SIM_FLAGS = _demo_settings(tables.SIM_PARAMETERS, DEMO_SIM)
 PIDOC_FLAGS = _demo_settings(tables.PIDOC_PARAMETERS, DEMO_PIDOC)
+CONTROLLER_FLAGS = _demo_settings(tables.CONTROLLER_PARAMETERS,
+                                  ("law", "kp", "kd", "mu_model", "u_max"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,29 +71,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="figures, reports and node logs (default: out/demo)")
     run.add_argument("--domain-id", type=int, default=None,
                      help="ROS_DOMAIN_ID for the graph (default: one picked from the pid)")
+    loop = parser.add_argument_group("the closed loop (README, 'The closed loop')")
+    loop.add_argument("--closed-loop", action="store_true",
+                      help="run episodes: episode 0 free, then each episode resets the sim and "
+                      "vdp_controller follows the trajectory PIDOC trained on the one before")
+    loop.add_argument("--episodes", type=int, default=3,
+                      help="controlled episodes after episode 0 (default: 3); one window each")
+    loop.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=True,
+                      help="the sim waits for each sample's command (default: on)")
+    add_setting_flags(loop, CONTROLLER_FLAGS)
     add_setting_flags(parser.add_argument_group(tables.SIM_NODE), SIM_FLAGS)
     add_setting_flags(parser.add_argument_group(tables.PIDOC_NODE), PIDOC_FLAGS)
     return parser
 
 
-def _ros_args(**params) -> list[str]:
-    args = ["--ros-args"]
-    for name, value in params.items():
-        args += ["-p", f"{name}:={_yaml_value(value)}"]
-    return args
-
-
-def _yaml_value(value) -> str:
-    """A value as `-p NAME:=VALUE` takes it (YAML: true, .inf, .nan)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return f".{value}" if not math.isfinite(value) else repr(value)
-    return str(value)
-
-
 def children(args: argparse.Namespace, out: Path) -> list[Child]:
-    python = sys.executable
     logs = out / "logs"
     # the simulator stops with the last sample of the last wanted window (samples 0 .. n-1)
     duration = (args.window + (args.windows - 1) * args.hop - 1) * args.dt
@@ -127,53 +94,10 @@ def children(args: argparse.Namespace, out: Path) -> list[Child]:
     # stamps of the results and the diagnostics in simulated time, as the samples are
     sim_time = {"use_sim_time": True}
     return [
-        Child(tables.MONITOR_NODE, [python, "-m", "pidoc_ros.ros.monitor_node"] + _ros_args(
-            output_dir=str(out.resolve()), **sim_time), logs / f"{tables.MONITOR_NODE}.log"),
-        Child(tables.PIDOC_NODE, [python, "-m", "pidoc_ros.ros.pidoc_node"] + _ros_args(
-            **pidoc, **sim_time, wait_for_readers=1), logs / f"{tables.PIDOC_NODE}.log"),
-        Child(tables.SIM_NODE, [python, "-m", "sim_node.node"] + _ros_args(
-            **sim, duration=duration, wait_for_subscribers=2), logs / f"{tables.SIM_NODE}.log"),
+        node_child(tables.MONITOR_NODE, logs, output_dir=str(out.resolve()), **sim_time),
+        node_child(tables.PIDOC_NODE, logs, **pidoc, **sim_time, wait_for_readers=1),
+        node_child(tables.SIM_NODE, logs, **sim, duration=duration, wait_for_subscribers=2),
     ]
-
-
-def start(child: Child, env: dict) -> None:
-    child.log_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(child.log_path, "w") as log:
-        child.process = subprocess.Popen(child.command, env=env, stdin=subprocess.DEVNULL,
-                                         stdout=log, stderr=subprocess.STDOUT,
-                                         preexec_fn=_parent_death_signal)
-
-
-def stop_all(kids: list[Child]) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL, each to the whole process group."""
-    running = [c for c in kids if c.process is not None]
-    for sig, grace in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]),
-                       (signal.SIGKILL, 5.0)):
-        alive = [c for c in running if c.process.poll() is None]
-        for child in alive:
-            child.sample_memory()
-            try:
-                os.killpg(child.process.pid, sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + grace
-        for child in alive:
-            try:
-                child.process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-    for child in running:
-        child.exit_code = child.process.wait()
-
-
-def _values(status) -> dict:
-    values = {}
-    for item in status.values:
-        try:
-            values[item.key] = float(item.value)
-        except ValueError:
-            values[item.key] = item.value
-    return values
 
 
 class Follower:
@@ -186,7 +110,7 @@ class Follower:
         self.seen = Observed()
         self._handlers = {
             graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): self._on_control,
-            graph.status_name(tables.MONITOR_NODE, graph.FREE_PLANT_TASK): self._on_plant,
+            graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK): self._on_plant,
             graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK): self._on_training,
             graph.status_name(tables.SIM_NODE, graph.PLANT_TASK): self._on_sim,
         }
@@ -195,7 +119,7 @@ class Follower:
         for status in msg.status:
             handler = self._handlers.get(status.name)
             if handler is not None:
-                handler(_values(status))
+                handler(status_values(status))
 
     def windows_complete(self) -> int:
         """Windows measured by the monitor whose training figures have come too."""
@@ -278,11 +202,11 @@ def _spin_until(executor, condition: Callable[[], bool], timeout_s: float) -> No
 
 def summary_rows(seen: Observed) -> list[dict]:
     rows = []
-    for start in sorted(seen.windows):
-        window = seen.windows[start]
+    for window_start in sorted(seen.windows):
+        window = seen.windows[window_start]
         control, plant = window.get("control", {}), window.get("plant", {})
-        training = seen.training.get(start, {})
-        rows.append({"window_start_s": start, "iterations": training.get("iterations"),
+        training = seen.training.get(window_start, {})
+        rows.append({"window_start_s": window_start, "iterations": training.get("iterations"),
                      "loss": training.get("loss"), "train_time_s": training.get("train_time_s"),
                      "latency_s": training.get("latency_s"), "kernel": training.get("kernel"),
                      **{f"control_{k}": control.get(k) for k in
@@ -294,9 +218,6 @@ def summary_rows(seen: Observed) -> list[dict]:
 
 
 def print_summary(rows, seen: Observed, kids: list[Child]) -> None:
-    def cell(value, spec):
-        return "-" if value is None else format(value, spec)
-
     print()
     print("| window start (s) | iterations | loss | train (s) | latency (s) | rmse_x | rmse_x'' | "
           "radius | period (s) | phase lag (s) | free plant rmse_x |")
@@ -326,17 +247,21 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
-    check_setting_flags(parser, args, SIM_FLAGS + PIDOC_FLAGS)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1 (got {args.episodes})")
+    check_setting_flags(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS)
     out = args.output_dir
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
-    # this process and its children: their own domain, discovery on this machine only
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
     stopping: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda number, _frame: stopping.append(number))
+    if args.closed_loop:
+        from .closed_loop import run_closed_loop
 
+        return run_closed_loop(args, out, domain, stopping)
+
+    env = graph_environment(domain)
     kids = children(args, out)
     print(f"pidoc-demo: domain {domain}, {args.windows} window(s) of {args.window} samples, "
           f"real_time_factor {args.real_time_factor}; logs in {out / 'logs'}", flush=True)
@@ -373,8 +298,7 @@ def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,
 def print_failed_logs(kids: list[Child], outcome: str) -> None:
     for child in kids:
         if child.exit_code not in (0, None) or outcome.startswith(child.name):
-            tail = child.log_path.read_text().splitlines()[-10:]
-            print(f"--- last lines of {child.log_path}:\n" + "\n".join(tail), file=sys.stderr)
+            print(child.log_tail(), file=sys.stderr)
 
 
 if __name__ == "__main__":

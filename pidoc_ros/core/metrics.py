@@ -35,16 +35,23 @@ def trajectory_metrics(t, x, x_dot, x_ddot, amplitude: float) -> dict[str, float
     }
 
 
-def plant_tracking(t, x, effort, amplitude: float) -> dict[str, float]:
+def plant_tracking(t, x, effort, amplitude: float, reference=None) -> dict[str, float]:
     """How the plant itself follows x_D, for the closed loop: after its first period
     (t >= 2 pi of the episode, once a controller has pulled it in) the RMSE and the largest
-    error, and the force it took over the whole window. NaN where there is nothing to measure."""
+    error, the RMSE against the reference the controller was following (`reference`, NaN
+    where none was in force), and the force it took over the whole window. NaN where there is
+    nothing to measure."""
     t, x, effort = (np.asarray(a, dtype=float) for a in (t, x, effort))
     late = t >= 2.0 * math.pi
     error = x[late] - amplitude * np.sin(t[late])
+    reference = np.full_like(x, math.nan) if reference is None \
+        else np.asarray(reference, dtype=float)
+    in_force = late & np.isfinite(reference)
     return {
         "plant_rmse_x": _rmse(error, 0.0) if error.size else math.nan,
         "plant_max_abs_error": float(np.max(np.abs(error))) if error.size else math.nan,
+        "plant_reference_rmse_x": _rmse(x[in_force], reference[in_force]) if in_force.any()
+        else math.nan,
         "effort_rms": _rmse(effort, 0.0) if effort.size else math.nan,
         "effort_max": float(np.max(np.abs(effort))) if effort.size else math.nan,
     }

@@ -55,3 +55,59 @@ def plot_trajectory(path, t, trajectory, x_free, v_free, amplitude: float,
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)
+
+
+def plot_episodes(path, episodes, amplitude: float, title: str = "") -> None:
+    """The closed loop, one line per episode (label, t, x, x', u): the plant's phase portrait
+    over the desired circle, x(t) against amplitude sin t, and the force u(t)."""
+    fig = new_figure(14.0, 4.2)
+    phase, position, force = fig.subplots(1, 3)
+    angle = np.linspace(0.0, 2.0 * np.pi, 400)
+    phase.plot(amplitude * np.sin(angle), amplitude * np.cos(angle), "k--", lw=1,
+               label=f"desired {amplitude:g} sin t")
+    longest = max(episodes, key=lambda episode: episode[1][-1])[1]
+    position.plot(longest, amplitude * np.sin(longest), "k--", lw=1, label="desired")
+    for label, t, x, x_dot, effort in episodes:
+        phase.plot(x, x_dot, lw=0.9, label=label)
+        position.plot(t, x, lw=0.9, label=label)
+        force.plot(t, effort, lw=0.9, label=label)
+    phase.set(xlabel="x (charge)", ylabel="x' (current)", title="plant phase portrait")
+    phase.set_aspect("equal", adjustable="datalim")
+    position.set(xlabel="t (s)", ylabel="x", title="plant x(t)")
+    force.set(xlabel="t (s)", ylabel="u", title="applied force u(t)")
+    for ax in (phase, position, force):
+        ax.legend(loc="upper right", fontsize=6)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)
+
+
+def plot_comparison(path, traces, rmse_by_row, amplitude: float) -> None:
+    """`traces`: (label, t, x, x') of the rows drawn in full; `rmse_by_row`: (label, plant
+    RMSE / amplitude) of every row. The plant's error |x - amplitude sin t| on a log scale,
+    its phase portraits, and the RMSE of every row."""
+    fig = new_figure(16.0, 5.0)
+    error, phase, bars = fig.subplots(1, 3, width_ratios=(1.0, 1.0, 1.2))
+    angle = np.linspace(0.0, 2.0 * np.pi, 400)
+    phase.plot(amplitude * np.sin(angle), amplitude * np.cos(angle), "k--", lw=1,
+               label="desired")
+    for label, t, x, x_dot in traces:
+        error.semilogy(t, np.maximum(np.abs(x - amplitude * np.sin(t)), 1e-6), lw=0.8,
+                       label=label)
+        phase.plot(x, x_dot, lw=0.8, label=label)
+    error.axvline(2.0 * np.pi, color="k", lw=0.5, ls=":")
+    error.set(xlabel="t (s)", ylabel="|x - Lam sin t|", title="plant error (measured after the "
+              "dotted line)")
+    phase.set(xlabel="x", ylabel="x'", title="plant phase portrait")
+    phase.set_aspect("equal", adjustable="datalim")
+    for ax in (error, phase):
+        ax.legend(loc="lower right", fontsize=6)
+    labels, values = zip(*rmse_by_row)
+    positions = np.arange(len(labels))
+    bars.barh(positions, np.asarray(values, dtype=float) * 100.0, color="tab:blue")
+    bars.set_yticks(positions, labels, fontsize=6)
+    bars.invert_yaxis()
+    bars.set_xscale("log")
+    bars.set(xlabel="plant RMSE against Lam sin t over t >= 2 pi (% of Lam)",
+             title="every row")
+    fig.savefig(path, dpi=110)

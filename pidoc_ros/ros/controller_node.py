@@ -2,8 +2,10 @@
 
 The law and the references are `pidoc_ros.core.control`; this node only turns the sample into
 (t, x, x'), the latest trajectory on `reference_topic` into a `TrajectoryReference`, and the
-force into a command stamped with the sample's time (what a lock-step simulator waits for).
-Outside a trajectory's span it applies no force and counts the sample as reference_missing.
+force into a command stamped with the sample's time (what a lock-step simulator waits for),
+with the reference it followed as the command's position and velocity (empty when none was in
+force), so that a monitor can measure the plant against it. Outside a trajectory's span it
+applies no force and counts the sample as reference_missing.
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
 
 STATUS_PERIOD_S = 1.0
+HELD_CHECK_S = 0.005                 # retry period of a command held for an unmatched sim
 LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
 
 
@@ -47,7 +50,9 @@ class VdpController(Node):
         self._read_parameters()
         self._trajectory: TrajectoryReference | None = None
         self._answered = self._saturations = self._reference_missing = 0
-        self._samples_dropped = self._trajectories_rejected = 0
+        self._samples_dropped = self._trajectories_rejected = self._trajectories = 0
+        self._held: JointState | None = None
+        self._commands_held = self._commands_superseded = 0
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.CONTROLLER_TASK)
@@ -59,6 +64,8 @@ class VdpController(Node):
         self.create_subscription(JointTrajectory, reference_topic, self._on_trajectory,
                                  graph.RESULT_READER_QOS)
         steady_timer(self, STATUS_PERIOD_S, self._status)
+        self._retry = steady_timer(self, HELD_CHECK_S, self._send_held)
+        self._retry.cancel()                                 # runs only while one is held
         self.get_logger().info(
             f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
             f"{self.resolve_topic_name(graph.COMMAND)}, reference {self._reference}"
@@ -78,6 +85,11 @@ class VdpController(Node):
         except (ValueError, IndexError) as error:
             self._trajectories_rejected += 1
             self.get_logger().warning(f"ignoring a reference trajectory: {error}")
+            return
+        self._trajectories += 1
+        self.get_logger().info(f"following trajectory {self._trajectories} over "
+                               f"t = {t[0]:.2f}-{t[-1]:.2f} s")
+        self._status()                    # an episode runner waits for this before a reset
 
     def _on_sample(self, msg: JointState) -> None:
         started = time.perf_counter()
@@ -89,21 +101,42 @@ class VdpController(Node):
                 math.isfinite(msg.position[joint]) and math.isfinite(msg.velocity[joint])):
             self._samples_dropped += 1
             return
-        u = self._force(seconds(msg.header.stamp), msg.position[joint], msg.velocity[joint])
-        command = JointState(name=[graph.JOINT], effort=[u])
+        command = self._command(seconds(msg.header.stamp), msg.position[joint],
+                                msg.velocity[joint])
         command.header.stamp = msg.header.stamp
-        self._command_pub.publish(command)
+        self._send(command)
         self._answered += 1
         self._latencies.append(time.perf_counter() - started)
 
-    def _force(self, t: float, x: float, x_dot: float) -> float:
+    def _command(self, t: float, x: float, x_dot: float) -> JointState:
         ref = self._reference_at(t)
         if ref is None:
             self._reference_missing += 1
-            return 0.0
+            return JointState(name=[graph.JOINT], effort=[0.0])
         u, saturated = control(self._law, ref, x, x_dot, self._gains)
         self._saturations += saturated
-        return u
+        return JointState(name=[graph.JOINT], position=[ref.r], velocity=[ref.r_dot],
+                          effort=[u])
+
+    def _send(self, command: JointState) -> None:
+        """Publish, or hold the command until the simulator's input has matched: the first
+        sample can arrive before discovery has told this node's publisher about the
+        simulator's subscription, and a command sent then would be lost (a lock-step simulator
+        would wait `lockstep_timeout` for it). Only the newest is held; one that a newer
+        replaces is counted as superseded."""
+        if self._held is None and self._command_pub.get_subscription_count() > 0:
+            self._command_pub.publish(command)
+            return
+        self._commands_held += 1
+        self._commands_superseded += self._held is not None
+        self._held = command
+        self._retry.reset()
+
+    def _send_held(self) -> None:
+        if self._held is not None and self._command_pub.get_subscription_count() > 0:
+            self._command_pub.publish(self._held)
+            self._held = None
+            self._retry.cancel()
 
     def _reference_at(self, t: float) -> Reference | None:
         if self._reference == "desired":
@@ -115,7 +148,10 @@ class VdpController(Node):
         values = {"law": self._law, "reference": self._reference,
                   "samples_answered": self._answered, "samples_dropped": self._samples_dropped,
                   "saturations": self._saturations, "reference_missing": self._reference_missing,
+                  "trajectories_received": self._trajectories,
                   "trajectories_rejected": self._trajectories_rejected,
+                  "commands_held": self._commands_held,
+                  "commands_superseded": self._commands_superseded,
                   "latency_p50_ms": float(np.percentile(latencies, 50)) if latencies.size
                   else math.nan,
                   "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size

@@ -29,7 +29,7 @@ JOINT = "vdp"                        # the one joint name of samples and traject
 PLANT_TASK = "plant"
 TRAINING_TASK = "training"
 CONTROL_TASK = "control vs desired"
-FREE_PLANT_TASK = "free plant vs desired"
+PLANT_TRACKING_TASK = "plant vs desired"
 CONTROLLER_TASK = "control"
 
 

@@ -1,7 +1,8 @@
 """`pidoc_monitor`: how well each controlled trajectory follows the desired one.
 
 For every pidoc/control it computes the metrics (README, "Metrics") against pidoc/desired,
-and the same for the free plant's vdp/charge samples over that window, and publishes them on
+and the same for the plant's vdp/charge samples over that window (with a controller running:
+also against the reference its vdp/command says it followed), and publishes them on
 /diagnostics. With `output_dir` set it also writes one JSON and one PNG per window, from a
 writer thread (matplotlib never runs inside an executor callback).
 """
@@ -26,7 +27,7 @@ from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .messages import seconds, trajectory_arrays
+from .messages import NANO, seconds, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
@@ -51,9 +52,11 @@ class PidocMonitor(Node):
         self._writer = _ReportWriter(Path(output_dir), self.get_logger()) if output_dir else None
         name = self.get_fully_qualified_name()
         self._control_status = graph.status_name(name, graph.CONTROL_TASK)
-        self._plant_status = graph.status_name(name, graph.FREE_PLANT_TASK)
+        self._plant_status = graph.status_name(name, graph.PLANT_TRACKING_TASK)
         self._plant_t: list[float] = []
         self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
+        self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
+        self._latest_command = -math.inf
         self._desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._pending_control: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         # matched pairs whose plant samples are still on their way: start -> (pair, since)
@@ -62,6 +65,7 @@ class PidocMonitor(Node):
         self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                           graph.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
+        self.create_subscription(JointState, graph.COMMAND, self._on_command, graph.COMMAND_QOS)
         self.create_subscription(JointTrajectory, graph.CONTROL, self._on_control,
                                  graph.RESULT_READER_QOS)
         self.create_subscription(JointTrajectory, graph.DESIRED, self._on_desired,
@@ -88,6 +92,20 @@ class PidocMonitor(Node):
         if self._awaiting_plant:
             self._report_ready()
 
+    def _on_command(self, msg: JointState) -> None:
+        """A controller's answer to one sample: the reference it followed, when it had one."""
+        t = seconds(msg.header.stamp)
+        if t <= self._latest_command:                     # a new episode
+            self._references.clear()
+        self._latest_command = t
+        if len(msg.position) == 1 and math.isfinite(msg.position[0]):
+            self._references[_nanoseconds(msg.header.stamp)] = msg.position[0]
+            if len(self._references) > PLANT_HISTORY:
+                for stamp in sorted(self._references)[:PLANT_HISTORY // 10]:
+                    del self._references[stamp]
+        if self._awaiting_plant:
+            self._report_ready()
+
     def _on_desired(self, msg: JointTrajectory) -> None:
         self._desired[seconds(msg.header.stamp)] = trajectory_arrays(msg)
         self._match()
@@ -110,11 +128,13 @@ class PidocMonitor(Node):
         self._report_ready()
 
     def _report_ready(self) -> None:
-        """Report each pair once the plant's samples cover its window: the executor may hand
-        over a trajectory before the last samples of its window, which are still queued. A
-        window whose samples never come (no simulator, a restart) is reported after
-        PLANT_WAIT_S with what there is."""
+        """Report each pair once the plant's samples (and, with a controller, its commands)
+        cover its window: the executor may hand over a trajectory before the last samples of
+        its window, which are still queued. A window whose samples never come (no simulator, a
+        restart) is reported after PLANT_WAIT_S with what there is."""
         latest = self._plant_t[-1] if self._plant_t else -math.inf
+        if self._references:
+            latest = min(latest, self._latest_command)
         now = time.monotonic()
         for start in sorted(self._awaiting_plant):
             pair, since = self._awaiting_plant[start]
@@ -131,11 +151,13 @@ class PidocMonitor(Node):
         hi = bisect.bisect_right(self._plant_t, t[-1] + 1e-9)
         plant_t = np.array(self._plant_t[lo:hi])
         plant = np.array(self._plant[lo:hi]).reshape(-1, 3).T
+        reference = [self._references.get(int(round(stamp * NANO)), math.nan)
+                     for stamp in plant_t]
         plant_metrics = {**trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude),
-                         **plant_tracking(plant_t, plant[0], plant[2], amplitude)} \
+                         **plant_tracking(plant_t, plant[0], plant[2], amplitude, reference)} \
             if plant_t.size >= 2 else None
-        common = {"window_start_s": start, "window_end_s": float(t[-1]), "points": len(t),
-                  "amplitude_desired": amplitude}
+        common = {"report": self.reports, "window_start_s": start, "window_end_s": float(t[-1]),
+                  "points": len(t), "amplitude_desired": amplitude}
         statuses = [diagnostic_status(self._control_status,
                                       *self._grade(control_metrics, amplitude, values),
                                       {**common, **control_metrics})]
@@ -150,11 +172,11 @@ class PidocMonitor(Node):
             f"window at t={start:.2f} s: control rmse_x {control_metrics['rmse_x']:.4g}, radius "
             f"{control_metrics['radius_mean']:.4g}, period {control_metrics['period_s']:.4g} s, "
             f"phase lag {control_metrics['phase_lag_s']:.3g} s"
-            + (f"; free plant rmse_x {plant_metrics['rmse_x']:.4g}" if plant_metrics else ""))
+            + (f"; plant rmse_x {plant_metrics['rmse_x']:.4g}" if plant_metrics else ""))
         if self._writer is not None:
             self._writer.submit(self.reports - 1, {
                 "window_start_s": start, "amplitude": amplitude, "control": control_metrics,
-                "free_plant": plant_metrics},
+                "plant": plant_metrics},
                 (t, control, plant, amplitude))
 
     @staticmethod
@@ -166,6 +188,10 @@ class PidocMonitor(Node):
 
     def close(self) -> int:
         return EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
+
+
+def _nanoseconds(stamp) -> int:
+    return stamp.sec * NANO + stamp.nanosec
 
 
 class _ReportWriter:

@@ -133,14 +133,14 @@ class PidocNode(Node):
             self._status()
 
     def _readers_have_the_last(self) -> bool:
-        """True once the readers asked for (`wait_for_readers`) have matched and every reader
-        acknowledged the last trajectories, or ACK_WAIT_S after they went out (a stalled
-        reader must not stop the node; that is counted and logged)."""
+        """True once the readers asked for (`wait_for_readers`) of pidoc/control have matched
+        and every reader acknowledged the last trajectories, or ACK_WAIT_S after they went out
+        (a stalled reader must not stop the node; that is counted and logged)."""
         publishers = (self._control_pub, self._desired_pub)
         readers = self.get_parameter("wait_for_readers").value
-        if any(pub.get_subscription_count() < readers for pub in publishers):
-            self.get_logger().info(f"waiting for {readers} readers of the trajectories",
-                                   once=True)
+        if self._control_pub.get_subscription_count() < readers:
+            self.get_logger().info(f"waiting for {readers} readers of "
+                                   f"{self._control_pub.topic_name}", once=True)
             return False
         if all(pub.wait_for_all_acked(NO_WAIT) for pub in publishers):
             return True

@@ -40,6 +40,14 @@ def steady_timer(node: Node, period_s: float, callback):
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def _parameter_message(error: ParameterException) -> str:
+    message = f"refused parameters: {error}"
+    if "of type 'BOOL', expecting type 'STRING'" in message:      # -p law:=off
+        message += (" (YAML reads off, on, yes and no as booleans: quote the word, "
+                    "-p NAME:=\"'off'\")")
+    return message
+
+
 def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     """The node's main(): the exit code (0 ok, 1 failed while running, 2 could not start)."""
     args = sys.argv if args is None else args
@@ -66,7 +74,7 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterException, StartupError) as error:
-        code = _refuse(name, f"refused parameters: {error}" if isinstance(
+        code = _refuse(name, _parameter_message(error) if isinstance(
             error, ParameterException) else str(error))
     except UnknownROSArgsError as error:
         code = _refuse(name, f"unknown ROS arguments {error}")

@@ -47,8 +47,8 @@ PIDOC_PARAMETERS = [
     Setting("x0", math.nan, "position MSE_I pins the first point to; nan = the window's "
             "first sample", allow_nan=True),
     Setting("warm_start", True, "start each window from the previous window's weights"),
-    Setting("wait_for_readers", 0, "hold the trained windows until this many readers of the "
-            "trajectories have matched, so that each gets every window", lower=0),
+    Setting("wait_for_readers", 0, "hold the trained windows until this many readers of "
+            "pidoc/control have matched, so that each gets every window", lower=0),
 ]
 
 MONITOR_PARAMETERS = [

@@ -1,0 +1,86 @@
+"""`pidoc-demo --closed-loop`: PIDOC's trajectory applied to the circuit, episode by episode.
+
+Episode 0 runs the free plant from I for one window and PIDOC trains on it; each later
+episode resets vdp_sim and vdp_controller follows the trajectory trained on the episode
+before, while PIDOC trains on the new one. Per episode it prints the plant against Lam sin t
+and against the reference it followed, the force, and the training figures; it writes
+closed_loop.png (phase portraits, x(t), u(t) per episode) and summary.json.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from pidoc_ros.core.files import to_json, write_whole
+
+from .episodes import Episode, LoopSpec, run_loop
+from .text import cell
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+HEADER = ("| episode | reference | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
+          "reference | effort RMS / max | iterations | loss | train (s) | trajectory rmse_x "
+          "| commands missed |")
+
+
+def loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
+    from .demo import CONTROLLER_FLAGS, PIDOC_FLAGS, SIM_FLAGS
+
+    sim = {s.name: getattr(args, s.name) for s in SIM_FLAGS}
+    sim.update(lockstep=args.lockstep)
+    controller = {s.name: getattr(args, s.name) for s in CONTROLLER_FLAGS}
+    controller.update(reference="trajectory", amplitude=args.amplitude)
+    pidoc = {s.name: getattr(args, s.name) for s in PIDOC_FLAGS}
+    pidoc.update(hop=args.window)                          # one window per episode
+    return LoopSpec(sim, controller, args.window, episodes=args.episodes, pidoc=pidoc,
+                    monitor_dir=out)
+
+
+def episode_row(episode: Episode, amplitude: float) -> str:
+    figures = episode.figures(amplitude)
+    training = episode.training or {}
+    control = (episode.monitor or {}).get("control", {})
+    rmse = figures["plant_rmse_x"]
+    reference = "none (free plant)" if episode.index == 0 else \
+        f"trajectory of episode {episode.index - 1}"
+    return (f"| {episode.index} | {reference} | {rmse:.4g} | {100 * rmse / amplitude:.3g}% "
+            f"| {figures['plant_max_abs_error']:.3g} "
+            f"| {cell(figures['plant_reference_rmse_x'], '.3g')} "
+            f"| {figures['effort_rms']:.3g} / {figures['effort_max']:.3g} "
+            f"| {cell(training.get('iterations'), '.0f')} | {cell(training.get('loss'), '.5g')} "
+            f"| {cell(training.get('train_time_s'), '.2f')} "
+            f"| {cell(control.get('rmse_x'), '.4g')} | {figures['commands_missed']} |")
+
+
+def run_closed_loop(args: argparse.Namespace, out: Path, domain: int,
+                    stopping: list[int]) -> int:
+    spec = loop_spec(args, out)
+    print(f"pidoc-demo --closed-loop: domain {domain}, episode 0 free and {args.episodes} "
+          f"controlled, {args.window} samples each, {args.law}, "
+          f"{'lock-step' if args.lockstep else 'no lock-step'} at real_time_factor "
+          f"{args.real_time_factor}; logs in {out / 'logs'}")
+    print(f"\n{HEADER}\n" + "|---" * (HEADER.count("|") - 1) + "|", flush=True)
+    started = time.monotonic()
+    run = run_loop(spec, out, domain, lambda: bool(stopping),
+                   lambda episode: print(episode_row(episode, args.amplitude), flush=True))
+    codes = {c.name: c.exit_code for c in run.kids}
+    print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")
+    if run.episodes:
+        from pidoc_ros.paper.plotting import plot_episodes
+
+        plot_episodes(out / "closed_loop.png",
+                      [(f"episode {e.index}", e.t, e.x, e.x_dot, e.effort) for e in run.episodes],
+                      args.amplitude, title="the plant, episode by episode (episode 0 free; "
+                      "then following the trajectory PIDOC trained on the one before)")
+    write_whole(out / "summary.json", lambda path: path.write_text(to_json({
+        "outcome": run.outcome, "exit_codes": codes,
+        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in run.kids},
+        "episodes": [{**e.figures(args.amplitude), "training": e.training,
+                      "trajectory": (e.monitor or {}).get("control")} for e in run.episodes]})))
+    print(f"figures and reports: {out} (closed_loop.png, window_NNNN.png, summary.json)")
+    if not run.ok:
+        print(run.failed_logs())
+    if stopping:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if run.ok else EXIT_FAILED
+

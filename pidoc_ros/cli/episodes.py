@@ -1,0 +1,280 @@
+"""Closed-loop episodes on the real graph, for `pidoc-demo --closed-loop` and each row of
+`pidoc-compare`.
+
+Episode 0 runs the plant from I for one window; each later episode resets vdp_sim, and the
+controller follows its reference (with PIDOC: the trajectory trained on the episode before)
+while PIDOC trains on the new one. Before each reset the runner waits for everything a reset
+would otherwise race: all of the episode's samples and commands recorded, and with PIDOC its
+trajectory published, taken by the controller, and measured by the monitor.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pidoc_ros.core.metrics import plant_tracking
+from pidoc_ros.ros import tables
+
+from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+
+EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
+SPIN_S = 0.1
+CHECK_S = 0.25
+
+
+class LoopFailed(RuntimeError):
+    """A node died, a training run failed, a handshake timed out, or the user stopped it."""
+
+
+@dataclass
+class LoopSpec:
+    """One graph: its nodes' parameters and how many episodes follow episode 0."""
+    sim: dict
+    controller: dict
+    samples: int                          # per episode
+    episodes: int = 0                     # controlled episodes after episode 0
+    pidoc: dict | None = None             # None: no PIDOC in the graph
+    monitor_dir: Path | None = None       # None: no monitor
+
+    def children(self, logs: Path) -> list[Child]:
+        """Readers first; the simulator holds its first step until all of them (and the
+        runner) have matched, and PIDOC holds each trajectory until its readers have."""
+        sim_time = {"use_sim_time": True}
+        kids, readers = [], 1                     # the runner reads the samples too
+        if self.monitor_dir is not None:
+            kids.append(node_child(tables.MONITOR_NODE, logs,
+                                   output_dir=str(self.monitor_dir.resolve()), **sim_time))
+            readers += 1
+        if self.pidoc is not None:
+            trajectory_readers = 1 + (self.monitor_dir is not None)
+            kids.append(node_child(tables.PIDOC_NODE, logs, **self.pidoc, **sim_time,
+                                   wait_for_readers=trajectory_readers))
+            readers += 1
+        kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller))
+        duration = (self.samples - 1) * self.sim["dt"]
+        kids.append(node_child(tables.SIM_NODE, logs, **self.sim, duration=duration,
+                               wait_for_subscribers=readers + 1))
+        return kids
+
+
+@dataclass
+class Episode:
+    index: int
+    t: np.ndarray
+    x: np.ndarray                         # the published (measured) charge
+    x_dot: np.ndarray
+    effort: np.ndarray                    # the force applied over the step to each sample
+    reference: np.ndarray                 # the controller's r at each sample; NaN: none
+    wall_s: float                         # first to last sample
+    counts: dict                          # this episode's commands missed, saturations, ...
+    training: dict | None = None          # pidoc's figures for the window of this episode
+    monitor: dict | None = None           # the monitor's report of that window
+
+    def figures(self, amplitude: float) -> dict:
+        steps_per_s = (self.t.size - 1) / self.wall_s if self.wall_s > 0 else math.nan
+        return {"episode": self.index, "samples": int(self.t.size),
+                **plant_tracking(self.t, self.x, self.effort, amplitude, self.reference),
+                **self.counts, "steps_per_s": steps_per_s}
+
+
+@dataclass
+class LoopRun:
+    episodes: list[Episode] = field(default_factory=list)
+    outcome: str = "not started"
+    kids: list[Child] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.outcome == "done" and all(c.exit_code == 0 for c in self.kids)
+
+    def failed_logs(self) -> str:
+        return "\n".join(c.log_tail() for c in self.kids
+                         if c.exit_code not in (0, None) or self.outcome.startswith(c.name))
+
+
+COUNTED = {"commands_missed": tables.SIM_NODE, "saturations": tables.CONTROLLER_NODE,
+           "reference_missing": tables.CONTROLLER_NODE}
+
+
+def run_loop(spec: LoopSpec, out: Path, domain: int,
+             stop: Callable[[], bool] = lambda: False,
+             on_episode: Callable[[Episode], None] = lambda episode: None) -> LoopRun:
+    """Start the graph, run its episodes, stop it; the episodes recorded and how it ended."""
+    run = LoopRun(kids=spec.children(out / "logs"))
+    env = graph_environment(domain)
+    try:
+        for child in run.kids:
+            start(child, env)
+        _Session(spec, run, domain, stop, on_episode).run()
+        run.outcome = "done"
+    except LoopFailed as failure:
+        run.outcome = str(failure)
+    finally:
+        stop_all(run.kids)
+    return run
+
+
+class _Session:
+    """The runner's own node: records samples, commands and statuses, and resets the sim.
+    Imports rclpy only now, after the children were forked."""
+
+    def __init__(self, spec: LoopSpec, run: LoopRun, domain: int, stop, on_episode):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+
+        from pidoc_ros.ros import graph
+
+        self._spec, self._run, self._stop, self._on_episode = spec, run, stop, on_episode
+        self._graph, self._trigger = graph, Trigger
+        self._statuses: dict[str, tuple[int, dict]] = {}         # name -> (level, values)
+        self._training: dict[int, dict] = {}                     # window index -> figures
+        self._reports: dict[int, dict] = {}                      # report -> {task: values}
+        self._samples: list[tuple[float, ...]] = []          # t, x, x', u, wall time
+        self._references: dict[int, float] = {}
+        self._commands = 0
+        self._rclpy = rclpy
+        rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self._node = Node("pidoc_episodes", start_parameter_services=False)
+        self._node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self._on_diagnostics,
+                                       graph.DIAGNOSTICS_QOS)
+        self._node.create_subscription(JointState, graph.CHARGE, self._on_sample,
+                                       graph.SAMPLE_QOS)
+        self._node.create_subscription(JointState, graph.COMMAND, self._on_command,
+                                       graph.COMMAND_QOS)
+        self._reset = self._node.create_client(Trigger, graph.RESET)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self._node)
+
+    def run(self) -> None:
+        try:
+            totals = {name: 0.0 for name in COUNTED}
+            for index in range(self._spec.episodes + 1):
+                if index > 0:
+                    self._reset_sim(index)
+                episode = self._record(index, totals)
+                self._run.episodes.append(episode)
+                self._on_episode(episode)
+        finally:
+            self._node.destroy_node()
+            self._rclpy.try_shutdown()
+
+    def _status(self, node: str, task: str) -> dict:
+        return self._statuses.get(self._graph.status_name(node, task), (0, {}))[1]
+
+    def _record(self, index: int, totals: dict) -> Episode:
+        graph = self._graph
+        started = time.monotonic()
+
+        def sim_finished():
+            sim = self._status(tables.SIM_NODE, graph.PLANT_TASK)
+            return sim.get("episode") == index and sim.get("state") == "finished"
+        self._wait(sim_finished, f"episode {index} to finish on the simulator", started)
+        published = self._status(tables.SIM_NODE, graph.PLANT_TASK)["samples_published"]
+        self._wait(lambda: len(self._samples) >= published and self._commands >= published,
+                   f"the {published:.0f} samples and commands of episode {index}", started)
+        answered = sum(len(e.t) for e in self._run.episodes) + published
+        self._wait(lambda: self._status(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
+                   .get("samples_answered", 0) >= answered,
+                   f"the controller's count for episode {index}", started)
+        training = monitor = None
+        if self._spec.pidoc is not None:
+            training = self._wait_for_training(index, started)
+            if self._spec.monitor_dir is not None:
+                self._wait(lambda: index in self._reports and len(self._reports[index]) == 2,
+                           f"the monitor's report of episode {index}", started)
+                monitor = self._reports[index]
+        t, x, x_dot, u, wall = (np.array(column) for column in zip(*self._samples))
+        stamps = np.round(t * 1e9).astype(np.int64)
+        reference = np.array([self._references.get(int(s), math.nan) for s in stamps])
+        counts = {}
+        for name, node in COUNTED.items():
+            task = graph.PLANT_TASK if node == tables.SIM_NODE else graph.CONTROLLER_TASK
+            total = self._status(node, task).get(name, 0.0)
+            counts[name], totals[name] = int(total - totals[name]), total
+        self._samples, self._references, self._commands = [], {}, 0
+        return Episode(index, t, x, x_dot, u, reference, float(wall[-1] - wall[0]), counts,
+                       training, monitor)
+
+    def _wait_for_training(self, index: int, started: float) -> dict:
+        """pidoc's figures for this episode's window, once the controller has its trajectory
+        (the next episode follows it)."""
+        graph = self._graph
+
+        def trained():
+            level, values = self._statuses.get(
+                graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK), (0, {}))
+            if level >= 2 and values.get("window_index") == index:
+                raise LoopFailed(f"{tables.PIDOC_NODE}: window {index} failed to train")
+            return index in self._training and self._status(
+                tables.CONTROLLER_NODE, graph.CONTROLLER_TASK).get(
+                "trajectories_received", 0) >= index + 1
+        self._wait(trained, f"PIDOC's trajectory for episode {index}", started)
+        return self._training[index]
+
+    def _reset_sim(self, index: int) -> None:
+        if not self._reset.wait_for_service(timeout_sec=10.0):
+            raise LoopFailed(f"{self._graph.RESET} did not come up")
+        future = self._reset.call_async(self._trigger.Request())
+        self._wait(future.done, f"the reset before episode {index}", time.monotonic())
+        if not future.result().success:
+            raise LoopFailed(f"the reset before episode {index} failed: "
+                             f"{future.result().message}")
+
+    def _wait(self, condition: Callable[[], bool], what: str, since: float) -> None:
+        """Spin until `condition`; between messages (thousands a second at full speed) only
+        the condition is checked, the children and the clock every CHECK_S."""
+        checked = -math.inf
+        while not condition():
+            now = time.monotonic()
+            if now - checked >= CHECK_S:
+                checked = now
+                self._check(what, now - since)
+            self._executor.spin_once(timeout_sec=SPIN_S)
+
+    def _check(self, what: str, waited_s: float) -> None:
+        if self._stop():
+            raise LoopFailed("interrupted")
+        dead = next((c for c in self._run.kids if c.exited()), None)
+        if dead is not None:
+            raise LoopFailed(f"{dead.name} exited early with code {dead.process.returncode} "
+                             f"(waiting for {what})")
+        if waited_s > EPISODE_TIMEOUT_S:
+            raise LoopFailed(f"timed out after {EPISODE_TIMEOUT_S:g} s waiting for {what}")
+        for child in self._run.kids:
+            child.sample_memory()
+
+    def _on_sample(self, msg) -> None:
+        u = msg.effort[0] if len(msg.effort) else 0.0
+        self._samples.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                              msg.position[0], msg.velocity[0], u, time.monotonic()))
+
+    def _on_command(self, msg) -> None:
+        self._commands += 1
+        if len(msg.position) == 1:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._references[stamp] = msg.position[0]
+
+    def _on_diagnostics(self, msg) -> None:
+        graph = self._graph
+        training = graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK)
+        reports = {graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): "control",
+                   graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK): "plant"}
+        for status in msg.status:
+            values = status_values(status)
+            self._statuses[status.name] = (status.level[0] if isinstance(status.level, bytes)
+                                           else status.level, values)
+            if status.name == training and "iterations" in values:
+                self._training[int(values["window_index"])] = values
+            elif status.name in reports and "report" in values:
+                self._reports.setdefault(int(values["report"]), {})[reports[status.name]] = \
+                    values

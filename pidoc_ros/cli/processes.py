@@ -1,0 +1,130 @@
+"""Node processes for the commands that start a graph (`pidoc-demo`, `pidoc-compare`).
+
+Each node runs as its own process in a session of its own, gets SIGTERM from the kernel should
+the command die, and is stopped with SIGINT, then SIGTERM, then SIGKILL. Start every child
+before importing rclpy: a child forked from a process with threads may deadlock before exec.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+PR_SET_PDEATHSIG = 1
+STOP_GRACE_S = (5.0, 3.0)           # after SIGINT, then after SIGTERM
+
+MODULES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
+           "pidoc_monitor": "pidoc_ros.ros.monitor_node",
+           "vdp_controller": "pidoc_ros.ros.controller_node"}
+
+
+@dataclass
+class Child:
+    name: str
+    command: list[str]
+    log_path: Path
+    process: subprocess.Popen | None = None
+    peak_rss_kb: int = 0
+    exit_code: int | None = None
+
+    def sample_memory(self) -> None:
+        try:
+            status = Path(f"/proc/{self.process.pid}/status").read_text()
+        except OSError:
+            return
+        for line in status.splitlines():
+            if line.startswith("VmHWM:"):
+                self.peak_rss_kb = max(self.peak_rss_kb, int(line.split()[1]))
+
+    def exited(self) -> bool:
+        return self.process is not None and self.process.poll() is not None
+
+    def log_tail(self, lines: int = 10) -> str:
+        tail = self.log_path.read_text().splitlines()[-lines:]
+        return f"--- last lines of {self.log_path}:\n" + "\n".join(tail)
+
+
+def node_child(node: str, logs: Path, **params) -> Child:
+    """The node `node` (a key of MODULES) with these parameters, logging to logs/NODE.log."""
+    command = [sys.executable, "-m", MODULES[node], *ros_args(**params)]
+    return Child(node, command, logs / f"{node}.log")
+
+
+def ros_args(**params) -> list[str]:
+    args = ["--ros-args"]
+    for name, value in params.items():
+        args += ["-p", f"{name}:={yaml_value(value)}"]
+    return args
+
+
+def yaml_value(value) -> str:
+    """A value as `-p NAME:=VALUE` takes it (YAML: true, .inf, .nan, and strings quoted, or
+    `off` would be read as false)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f".{value}" if not math.isfinite(value) else repr(value)
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    return str(value)
+
+
+def graph_environment(domain: int) -> dict:
+    """The children's environment: their own domain, discovery on this machine only. This
+    process joins the graph too (rclpy.init with domain_id), so its own discovery is limited
+    here as well."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
+
+
+def _parent_death_signal() -> None:
+    """In the child before exec: a new session, and SIGTERM when the parent dies."""
+    os.setsid()
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def start(child: Child, env: dict) -> None:
+    child.log_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(child.log_path, "w") as log:
+        child.process = subprocess.Popen(child.command, env=env, stdin=subprocess.DEVNULL,
+                                         stdout=log, stderr=subprocess.STDOUT,
+                                         preexec_fn=_parent_death_signal)
+
+
+def stop_all(kids: list[Child]) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL, each to the whole process group."""
+    running = [c for c in kids if c.process is not None]
+    for sig, grace in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]),
+                       (signal.SIGKILL, 5.0)):
+        alive = [c for c in running if c.process.poll() is None]
+        for child in alive:
+            child.sample_memory()
+            try:
+                os.killpg(child.process.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        for child in alive:
+            try:
+                child.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    for child in running:
+        child.exit_code = child.process.wait()
+
+
+def status_values(status) -> dict:
+    """A DiagnosticStatus's values, numbers as floats."""
+    values = {}
+    for item in status.values:
+        try:
+            values[item.key] = float(item.value)
+        except ValueError:
+            values[item.key] = item.value
+    return values
