@@ -10,7 +10,8 @@ from rosgraph import Listener, start_node, statuses, stop_cleanly
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, SAMPLE_QOS
+from pidoc_ros.core.control import Gains, control, desired_reference
+from pidoc_ros.ros.graph import COMMAND_QOS, DIAGNOSTICS_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import seconds
 
 DT, DURATION, AMPLITUDE = 0.01, 12.0, 2.0
@@ -22,11 +23,15 @@ def listener():
     node = Listener()
     node.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
     node.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
+    node.subscribe(JointState, "/vdp/command", COMMAND_QOS)
     yield node
     node.close()
 
 
 def test_lock_step_feedback_linearisation_tracks_the_desired_within_two_per_mille(listener):
+    """From I = (1, 0) the error starts at e0 = -1, e0' = 2 and on the exact model decays as
+    e'' + 10 e' + 25 e = 0 does: e = (-1 - 3 t) exp(-5 t). The zero-order hold of each
+    command over dt = 0.01 s shifts it by at most 0.005 (0.003 in the stepper alone)."""
     processes = {"vdp_controller": start_node("vdp_controller"),
                  "vdp_sim": start_node("vdp_sim", lockstep=True, real_time_factor=0.0,
                                        duration=DURATION, wait_for_subscribers=2)}
@@ -43,7 +48,18 @@ def test_lock_step_feedback_linearisation_tracks_the_desired_within_two_per_mill
         late = t >= 2 * math.pi
         rmse = math.sqrt(np.mean((x[late] - AMPLITUDE * np.sin(t[late])) ** 2))
         assert rmse <= 0.002 * AMPLITUDE
+        early = t <= 3.0
+        predicted = (-1.0 - 3.0 * t[early]) * np.exp(-5.0 * t[early])
+        np.testing.assert_allclose(AMPLITUDE * np.sin(t[early]) - x[early], predicted, atol=0.005)
         assert samples[0].effort[0] == 0.0 and all(s.effort[0] != 0.0 for s in samples[1:])
+        commands = listener.wait_for(lambda m: len(m["/vdp/command"]) >= SAMPLES, 10,
+                                     "every command")["/vdp/command"]
+        # each command answers its sample and says what it followed: r = 2 sin t, r' = 2 cos t
+        assert [seconds(c.header.stamp) for c in commands] == list(t)
+        np.testing.assert_allclose([c.position[0] for c in commands], AMPLITUDE * np.sin(t),
+                                   atol=1e-12)
+        np.testing.assert_allclose([c.velocity[0] for c in commands], AMPLITUDE * np.cos(t),
+                                   atol=1e-12)
         controller = listener.wait_for(
             lambda m: any(s["samples_answered"] == str(SAMPLES)
                           for s in statuses(m, "vdp_controller: control")), 10,
@@ -87,3 +103,34 @@ def test_a_reset_starts_a_new_episode_at_time_zero_from_the_initial_state(listen
         assert first.position[0] == 1.5 and first.velocity[0] == 0.0
     finally:
         stop_cleanly({"vdp_sim": sim})
+
+
+def test_a_command_waits_for_the_simulators_input_to_match_and_is_then_delivered():
+    """Discovery may tell the controller about a sample's publisher before it tells it
+    about the command's subscriber: that first command is held, not lost."""
+    listener = Listener("test_late_command")
+    controller = start_node("vdp_controller")
+    try:
+        listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        publisher = listener.node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
+        deadline = time.monotonic() + 20
+        while publisher.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the controller did not subscribe"
+            time.sleep(0.05)
+        sample = JointState(name=["vdp"], position=[1.0], velocity=[0.0])
+        sample.header.stamp.nanosec = 10_000_000
+        publisher.publish(sample)
+        listener.wait_for(lambda m: any(s["commands_held"] == "1" for s in
+                                        statuses(m, "vdp_controller: control")),
+                          10, "the command to be held")
+        listener.subscribe(JointState, "/vdp/command", COMMAND_QOS)
+        command = listener.wait_for(lambda m: m["/vdp/command"], 20,
+                                    "the held command")["/vdp/command"][0]
+        assert seconds(command.header.stamp) == 0.01
+        expected, _ = control("feedback_linearization", desired_reference(0.01, AMPLITUDE),
+                              1.0, 0.0, Gains())
+        assert command.effort[0] == pytest.approx(expected, rel=1e-12)
+        assert command.position[0] == pytest.approx(AMPLITUDE * math.sin(0.01), rel=1e-12)
+    finally:
+        stop_cleanly({"vdp_controller": controller})
+        listener.close()
