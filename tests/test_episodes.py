@@ -83,3 +83,12 @@ def test_compare_runs_its_rows_side_by_side_and_writes_the_table(tmp_path):
         assert all(e["commands_missed"] == 0 and e["samples"] == SAMPLES
                    for e in result["episodes"])
     assert (tmp_path / "comparison.png").stat().st_size > 0
+
+
+def test_node_parameters_are_written_as_the_yaml_the_nodes_read():
+    from pidoc_ros.cli.processes import ros_args
+
+    assert ros_args(law="off", lockstep=True, x0=float("nan"), lam=float("inf"), window=3,
+                    output_dir="it's") == [
+        "--ros-args", "-p", "law:='off'", "-p", "lockstep:=true", "-p", "x0:=.nan",
+        "-p", "lam:=.inf", "-p", "window:=3", "-p", "output_dir:='it''s'"]

@@ -87,3 +87,21 @@ def test_an_unusable_output_directory_is_one_line_and_exit_code_2(tmp_path):
 def test_a_bad_pidoc_value_is_refused_with_the_core_rule():
     line = one_line_refusal(run("pidoc", "--ros-args", "-p", "reduction:=max"))
     assert "reduction: must be one of sum, mean (got 'max')" in line
+
+
+def test_a_word_yaml_reads_as_a_boolean_is_refused_with_how_to_quote_it():
+    line = one_line_refusal(run("vdp_controller", "--ros-args", "-p", "law:=off"))
+    assert "expecting type 'STRING'" in line and "-p NAME:=\"'off'\"" in line
+
+
+def test_the_quoted_word_is_taken():
+    """`-p law:="'off'"` starts the controller with law off (its --help-free start-up log)."""
+    process = subprocess.Popen([sys.executable, "-m", NODES["vdp_controller"], "--ros-args",
+                                "-p", "law:='off'"], stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    try:
+        first_line = process.stdout.readline()
+    finally:
+        process.send_signal(2)
+        process.wait(10)
+    assert "off on /vdp/charge -> /vdp/command" in first_line, first_line

@@ -23,19 +23,6 @@ HEADER = ("| episode | reference | plant RMSE vs Lam sin t | / Lam | max abs e |
           "| commands missed |")
 
 
-def loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
-    from .demo import CONTROLLER_FLAGS, PIDOC_FLAGS, SIM_FLAGS
-
-    sim = {s.name: getattr(args, s.name) for s in SIM_FLAGS}
-    sim.update(lockstep=args.lockstep)
-    controller = {s.name: getattr(args, s.name) for s in CONTROLLER_FLAGS}
-    controller.update(reference="trajectory", amplitude=args.amplitude)
-    pidoc = {s.name: getattr(args, s.name) for s in PIDOC_FLAGS}
-    pidoc.update(hop=args.window)                          # one window per episode
-    return LoopSpec(sim, controller, args.window, episodes=args.episodes, pidoc=pidoc,
-                    monitor_dir=out)
-
-
 def episode_row(episode: Episode, amplitude: float) -> str:
     figures = episode.figures(amplitude)
     training = episode.training or {}
@@ -52,9 +39,8 @@ def episode_row(episode: Episode, amplitude: float) -> str:
             f"| {cell(control.get('rmse_x'), '.4g')} | {figures['commands_missed']} |")
 
 
-def run_closed_loop(args: argparse.Namespace, out: Path, domain: int,
+def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: int,
                     stopping: list[int]) -> int:
-    spec = loop_spec(args, out)
     print(f"pidoc-demo --closed-loop: domain {domain}, episode 0 free and {args.episodes} "
           f"controlled, {args.window} samples each, {args.law}, "
           f"{'lock-step' if args.lockstep else 'no lock-step'} at real_time_factor "

@@ -20,6 +20,7 @@ from pathlib import Path
 from pidoc_ros.core.files import to_json
 from pidoc_ros.ros import tables
 
+from .episodes import LoopSpec
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import Child, graph_environment, node_child, start, status_values, stop_all
 from .text import cell
@@ -58,6 +59,18 @@ SIM_FLAGS = _demo_settings(tables.SIM_PARAMETERS, DEMO_SIM)
 PIDOC_FLAGS = _demo_settings(tables.PIDOC_PARAMETERS, DEMO_PIDOC)
 CONTROLLER_FLAGS = _demo_settings(tables.CONTROLLER_PARAMETERS,
                                   ("law", "kp", "kd", "mu_model", "u_max"))
+
+
+def closed_loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
+    """The graph of `--closed-loop`: the demo's flags, the controller following PIDOC."""
+    sim = {s.name: getattr(args, s.name) for s in SIM_FLAGS}
+    sim.update(lockstep=args.lockstep)
+    controller = {s.name: getattr(args, s.name) for s in CONTROLLER_FLAGS}
+    controller.update(reference="trajectory", amplitude=args.amplitude)
+    pidoc = {s.name: getattr(args, s.name) for s in PIDOC_FLAGS}
+    pidoc.update(hop=args.window)                          # one window per episode
+    return LoopSpec(sim, controller, args.window, episodes=args.episodes, pidoc=pidoc,
+                    monitor_dir=out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -259,7 +272,7 @@ def main(argv=None) -> int:
     if args.closed_loop:
         from .closed_loop import run_closed_loop
 
-        return run_closed_loop(args, out, domain, stopping)
+        return run_closed_loop(closed_loop_spec(args, out), args, out, domain, stopping)
 
     env = graph_environment(domain)
     kids = children(args, out)
