@@ -266,7 +266,7 @@ class VdpSim(Node):
 
     def _report(self, now: float) -> None:
         then, count = self._reported
-        if now - then >= REPORT_PERIOD_S:
+        if now - then >= REPORT_PERIOD_S and not self._finished:
             rate = (self._step - count) / (now - then)
             self.get_logger().info(f"t = {self._step * self._dt:.2f} s, {self._step} samples "
                                    f"published ({rate:.0f}/s)")

@@ -55,7 +55,9 @@ class LoopSpec:
             kids.append(node_child(tables.PIDOC_NODE, logs, **self.pidoc, **sim_time,
                                    wait_for_readers=trajectory_readers))
             readers += 1
-        kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller))
+        # the commands' readers: the simulator, the runner, and the monitor
+        kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller,
+                               wait_for_readers=2 + (self.monitor_dir is not None)))
         duration = (self.samples - 1) * self.sim["dt"]
         kids.append(node_child(tables.SIM_NODE, logs, **self.sim, duration=duration,
                                wait_for_subscribers=readers + 1))

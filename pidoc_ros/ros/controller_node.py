@@ -35,7 +35,8 @@ from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
 
 STATUS_PERIOD_S = 1.0
-HELD_CHECK_S = 0.005                 # retry period of a command held for an unmatched sim
+HELD_CHECK_S = 0.005                 # how often held commands are retried
+HELD_LIMIT = 20000                   # commands held at most; past it the oldest is dropped
 LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
 
 
@@ -51,8 +52,8 @@ class VdpController(Node):
         self._trajectory: TrajectoryReference | None = None
         self._answered = self._saturations = self._reference_missing = 0
         self._samples_dropped = self._trajectories_rejected = self._trajectories = 0
-        self._held: JointState | None = None
-        self._commands_held = self._commands_superseded = 0
+        self._held: deque[JointState] = deque()
+        self._commands_held = self._commands_dropped = 0
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.CONTROLLER_TASK)
@@ -65,7 +66,7 @@ class VdpController(Node):
                                  graph.RESULT_READER_QOS)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._retry = steady_timer(self, HELD_CHECK_S, self._send_held)
-        self._retry.cancel()                                 # runs only while one is held
+        self._retry.cancel()                                 # runs only while some are held
         self.get_logger().info(
             f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
             f"{self.resolve_topic_name(graph.COMMAND)}, reference {self._reference}"
@@ -77,6 +78,7 @@ class VdpController(Node):
         self._law, self._reference, self._amplitude = (values["law"], values["reference"],
                                                        values["amplitude"])
         self._gains = Gains(values["kp"], values["kd"], values["mu_model"], values["u_max"])
+        self._wait_for_readers = values["wait_for_readers"]
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -119,23 +121,28 @@ class VdpController(Node):
                           effort=[u])
 
     def _send(self, command: JointState) -> None:
-        """Publish, or hold the command until the simulator's input has matched: the first
-        sample can arrive before discovery has told this node's publisher about the
-        simulator's subscription, and a command sent then would be lost (a lock-step simulator
-        would wait `lockstep_timeout` for it). Only the newest is held; one that a newer
-        replaces is counted as superseded."""
-        if self._held is None and self._command_pub.get_subscription_count() > 0:
+        """Publish, or hold the command (in order, with those before it) until the readers
+        asked for (`wait_for_readers`: the simulator, and a recorder that needs every command)
+        have matched: the first sample can arrive before discovery has told this node's
+        publisher about their subscriptions, and a command sent then would be lost to them (a
+        lock-step simulator would wait `lockstep_timeout` for it)."""
+        if not self._held and self._readers_matched():
             self._command_pub.publish(command)
             return
+        if len(self._held) == HELD_LIMIT:
+            self._held.popleft()
+            self._commands_dropped += 1
+        self._held.append(command)
         self._commands_held += 1
-        self._commands_superseded += self._held is not None
-        self._held = command
         self._retry.reset()
 
+    def _readers_matched(self) -> bool:
+        return self._command_pub.get_subscription_count() >= self._wait_for_readers
+
     def _send_held(self) -> None:
-        if self._held is not None and self._command_pub.get_subscription_count() > 0:
-            self._command_pub.publish(self._held)
-            self._held = None
+        if self._held and self._readers_matched():
+            while self._held:
+                self._command_pub.publish(self._held.popleft())
             self._retry.cancel()
 
     def _reference_at(self, t: float) -> Reference | None:
@@ -151,7 +158,7 @@ class VdpController(Node):
                   "trajectories_received": self._trajectories,
                   "trajectories_rejected": self._trajectories_rejected,
                   "commands_held": self._commands_held,
-                  "commands_superseded": self._commands_superseded,
+                  "commands_dropped": self._commands_dropped,
                   "latency_p50_ms": float(np.percentile(latencies, 50)) if latencies.size
                   else math.nan,
                   "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size
