@@ -183,7 +183,8 @@ class _Session:
         self._wait(sim_finished, f"episode {index} to finish on the simulator", started)
         published = self._status(tables.SIM_NODE, graph.PLANT_TASK)["samples_published"]
         self._wait(lambda: len(self._samples) >= published and self._commands >= published,
-                   f"the {published:.0f} samples and commands of episode {index}", started)
+                   lambda: f"the {published:.0f} samples and commands of episode {index} "
+                   f"({len(self._samples)} and {self._commands} came)", started)
         answered = sum(len(e.t) for e in self._run.episodes) + published
         self._wait(lambda: self._status(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
                    .get("samples_answered", 0) >= answered,
@@ -232,7 +233,8 @@ class _Session:
             raise LoopFailed(f"the reset before episode {index} failed: "
                              f"{future.result().message}")
 
-    def _wait(self, condition: Callable[[], bool], what: str, since: float) -> None:
+    def _wait(self, condition: Callable[[], bool], what: str | Callable[[], str],
+              since: float) -> None:
         """Spin until `condition`; between messages (thousands a second at full speed) only
         the condition is checked, the children and the clock every CHECK_S."""
         checked = -math.inf
@@ -240,7 +242,7 @@ class _Session:
             now = time.monotonic()
             if now - checked >= CHECK_S:
                 checked = now
-                self._check(what, now - since)
+                self._check(what() if callable(what) else what, now - since)
             self._executor.spin_once(timeout_sec=SPIN_S)
 
     def _check(self, what: str, waited_s: float) -> None:

@@ -50,9 +50,10 @@ SAMPLE_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
 # Forcing: the newest few; a zero-order hold uses only the latest.
 FORCE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Commands: reliable and deep as the samples they answer, so that a lock-step simulator never
-# waits for a command that a full queue dropped.
-COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+# Commands: reliable and as deep as the samples they answer, so that a lock-step simulator never
+# waits for a command that a full queue dropped, and a reader that records every command (an
+# episode runner, the monitor) can fall a whole episode behind without losing one.
+COMMAND_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST)
 # As rclcpp's ClockQoS: only the newest time matters, and a late one is worthless.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
