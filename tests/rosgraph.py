@@ -14,22 +14,14 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-NODES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
-         "pidoc_monitor": "pidoc_ros.ros.monitor_node",
-         "vdp_controller": "pidoc_ros.ros.controller_node"}
-
-
-def ros_args(namespace: str | None = None, **params) -> list[str]:
-    args = ["--ros-args"] + (["-r", f"__ns:={namespace}"] if namespace else [])
-    for name, value in params.items():
-        text = ("true" if value else "false") if isinstance(value, bool) else str(value)
-        args += ["-p", f"{name}:={text}"]
-    return args
+from pidoc_ros.cli.processes import MODULES as NODES
+from pidoc_ros.cli.processes import ros_args
 
 
 def start_node(name: str, namespace: str | None = None, **params) -> subprocess.Popen:
     """A node as a process of its own; in `namespace` (e.g. "/a") if given."""
-    return subprocess.Popen([sys.executable, "-m", NODES[name]] + ros_args(namespace, **params),
+    remap = ["-r", f"__ns:={namespace}"] if namespace else []
+    return subprocess.Popen([sys.executable, "-m", NODES[name], *ros_args(**params), *remap],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
 

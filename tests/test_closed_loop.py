@@ -32,7 +32,8 @@ def test_lock_step_feedback_linearisation_tracks_the_desired_within_two_per_mill
     """From I = (1, 0) the error starts at e0 = -1, e0' = 2 and on the exact model decays as
     e'' + 10 e' + 25 e = 0 does: e = (-1 - 3 t) exp(-5 t). The zero-order hold of each
     command over dt = 0.01 s shifts it by at most 0.005 (0.003 in the stepper alone)."""
-    processes = {"vdp_controller": start_node("vdp_controller"),
+    # the commands' readers: the simulator and this test, which checks every one
+    processes = {"vdp_controller": start_node("vdp_controller", wait_for_readers=2),
                  "vdp_sim": start_node("vdp_sim", lockstep=True, real_time_factor=0.0,
                                        duration=DURATION, wait_for_subscribers=2)}
     try:

@@ -22,9 +22,10 @@ from pidoc_ros.ros import tables
 
 from .processes import Child, graph_environment, node_child, start, status_values, stop_all
 
+NANO = 1_000_000_000
 EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
 SPIN_S = 0.1
-CHECK_S = 0.25
+CHECK_S = 0.25                       # how often a wait looks at the children and the clock
 
 
 class LoopFailed(RuntimeError):
@@ -45,22 +46,22 @@ class LoopSpec:
         """Readers first; the simulator holds its first step until all of them (and the
         runner) have matched, and PIDOC holds each trajectory until its readers have."""
         sim_time = {"use_sim_time": True}
-        kids, readers = [], 1                     # the runner reads the samples too
-        if self.monitor_dir is not None:
+        monitor = self.monitor_dir is not None
+        kids = []
+        if monitor:
             kids.append(node_child(tables.MONITOR_NODE, logs,
                                    output_dir=str(self.monitor_dir.resolve()), **sim_time))
-            readers += 1
-        if self.pidoc is not None:
-            trajectory_readers = 1 + (self.monitor_dir is not None)
+        if self.pidoc is not None:              # pidoc/control: the controller, the monitor
             kids.append(node_child(tables.PIDOC_NODE, logs, **self.pidoc, **sim_time,
-                                   wait_for_readers=trajectory_readers))
-            readers += 1
-        # the commands' readers: the simulator, the runner, and the monitor
+                                   wait_for_readers=1 + monitor))
+        # vdp/command: the simulator, the runner, the monitor
         kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller,
-                               wait_for_readers=2 + (self.monitor_dir is not None)))
-        duration = (self.samples - 1) * self.sim["dt"]
-        kids.append(node_child(tables.SIM_NODE, logs, **self.sim, duration=duration,
-                               wait_for_subscribers=readers + 1))
+                               wait_for_readers=2 + monitor))
+        # vdp/charge: the controller, the runner, the monitor, pidoc
+        samples_readers = 2 + monitor + (self.pidoc is not None)
+        kids.append(node_child(tables.SIM_NODE, logs, **self.sim,
+                               duration=(self.samples - 1) * self.sim["dt"],
+                               wait_for_subscribers=samples_readers))
         return kids
 
 
@@ -99,9 +100,6 @@ class LoopRun:
                          if c.exit_code not in (0, None) or self.outcome.startswith(c.name))
 
 
-COUNTED = {"commands_missed": tables.SIM_NODE, "saturations": tables.CONTROLLER_NODE,
-           "reference_missing": tables.CONTROLLER_NODE}
-
 
 def run_loop(spec: LoopSpec, out: Path, domain: int,
              stop: Callable[[], bool] = lambda: False,
@@ -112,7 +110,7 @@ def run_loop(spec: LoopSpec, out: Path, domain: int,
     try:
         for child in run.kids:
             start(child, env)
-        _Session(spec, run, domain, stop, on_episode).run()
+        Recorder(spec, run, domain, stop, on_episode).run()
         run.outcome = "done"
     except LoopFailed as failure:
         run.outcome = str(failure)
@@ -121,9 +119,11 @@ def run_loop(spec: LoopSpec, out: Path, domain: int,
     return run
 
 
-class _Session:
-    """The runner's own node: records samples, commands and statuses, and resets the sim.
-    Imports rclpy only now, after the children were forked."""
+class Recorder:
+    """The episode runner's own node: records samples, commands and statuses, resets the
+    sim between episodes, and waits for each handshake. rclpy is imported only here, once
+    the nodes are forked (importing it starts threads, and a child forked from a threaded
+    process may deadlock before exec)."""
 
     def __init__(self, spec: LoopSpec, run: LoopRun, domain: int, stop, on_episode):
         import rclpy
@@ -135,16 +135,25 @@ class _Session:
         from std_srvs.srv import Trigger
 
         from pidoc_ros.ros import graph
+        from pidoc_ros.ros.messages import nanoseconds
 
         self._spec, self._run, self._stop, self._on_episode = spec, run, stop, on_episode
-        self._graph, self._trigger = graph, Trigger
+        self._rclpy, self._trigger, self._nanoseconds = rclpy, Trigger, nanoseconds
+        self._sim = graph.status_name(tables.SIM_NODE, graph.PLANT_TASK)
+        self._controller = graph.status_name(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
+        self._pidoc = graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK)
+        self._monitor = {graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): "control",
+                         graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK):
+                         "plant"}
+        # per-episode counts, from the cumulative ones in these statuses
+        self._counted = {"commands_missed": self._sim, "saturations": self._controller,
+                         "reference_missing": self._controller}
         self._statuses: dict[str, tuple[int, dict]] = {}         # name -> (level, values)
         self._training: dict[int, dict] = {}                     # window index -> figures
         self._reports: dict[int, dict] = {}                      # report -> {task: values}
-        self._samples: list[tuple[float, ...]] = []          # t, x, x', u, wall time
-        self._references: dict[int, float] = {}
+        self._samples: list[tuple] = []                # stamp (ns), x, x', u, wall time
+        self._references: dict[int, float] = {}        # stamp (ns) -> the controller's r
         self._commands = 0
-        self._rclpy = rclpy
         rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self._node = Node("pidoc_episodes", start_parameter_services=False)
         self._node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self._on_diagnostics,
@@ -159,7 +168,7 @@ class _Session:
 
     def run(self) -> None:
         try:
-            totals = {name: 0.0 for name in COUNTED}
+            totals = {name: 0.0 for name in self._counted}
             for index in range(self._spec.episodes + 1):
                 if index > 0:
                     self._reset_sim(index)
@@ -170,63 +179,56 @@ class _Session:
             self._node.destroy_node()
             self._rclpy.try_shutdown()
 
-    def _status(self, node: str, task: str) -> dict:
-        return self._statuses.get(self._graph.status_name(node, task), (0, {}))[1]
+    def _values(self, status_name: str) -> dict:
+        return self._statuses.get(status_name, (0, {}))[1]
 
     def _record(self, index: int, totals: dict) -> Episode:
-        graph = self._graph
         started = time.monotonic()
 
         def sim_finished():
-            sim = self._status(tables.SIM_NODE, graph.PLANT_TASK)
+            sim = self._values(self._sim)
             return sim.get("episode") == index and sim.get("state") == "finished"
         self._wait(sim_finished, f"episode {index} to finish on the simulator", started)
-        published = self._status(tables.SIM_NODE, graph.PLANT_TASK)["samples_published"]
+        published = self._values(self._sim)["samples_published"]
         self._wait(lambda: len(self._samples) >= published and self._commands >= published,
                    lambda: f"the {published:.0f} samples and commands of episode {index} "
                    f"({len(self._samples)} and {self._commands} came)", started)
         answered = sum(len(e.t) for e in self._run.episodes) + published
-        self._wait(lambda: self._status(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
-                   .get("samples_answered", 0) >= answered,
+        self._wait(lambda: self._values(self._controller).get("samples_answered", 0) >= answered,
                    f"the controller's count for episode {index}", started)
         training = monitor = None
         if self._spec.pidoc is not None:
             training = self._wait_for_training(index, started)
             if self._spec.monitor_dir is not None:
-                self._wait(lambda: index in self._reports and len(self._reports[index]) == 2,
+                self._wait(lambda: len(self._reports.get(index, {})) == len(self._monitor),
                            f"the monitor's report of episode {index}", started)
                 monitor = self._reports[index]
-        t, x, x_dot, u, wall = (np.array(column) for column in zip(*self._samples))
-        stamps = np.round(t * 1e9).astype(np.int64)
-        reference = np.array([self._references.get(int(s), math.nan) for s in stamps])
+        stamps, x, x_dot, u, wall = (np.array(column) for column in zip(*self._samples))
+        reference = np.array([self._references.get(stamp, math.nan) for stamp in stamps.tolist()])
         counts = {}
-        for name, node in COUNTED.items():
-            task = graph.PLANT_TASK if node == tables.SIM_NODE else graph.CONTROLLER_TASK
-            total = self._status(node, task).get(name, 0.0)
+        for name, status_name in self._counted.items():
+            total = self._values(status_name).get(name, 0.0)
             counts[name], totals[name] = int(total - totals[name]), total
         self._samples, self._references, self._commands = [], {}, 0
-        return Episode(index, t, x, x_dot, u, reference, float(wall[-1] - wall[0]), counts,
-                       training, monitor)
+        t = stamps // NANO + (stamps % NANO) * 1e-9           # as messages.seconds() does
+        return Episode(index, t, x, x_dot, u, reference, float(wall[-1] - wall[0]),
+                       counts, training, monitor)
 
     def _wait_for_training(self, index: int, started: float) -> dict:
         """pidoc's figures for this episode's window, once the controller has its trajectory
         (the next episode follows it)."""
-        graph = self._graph
-
         def trained():
-            level, values = self._statuses.get(
-                graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK), (0, {}))
-            if level >= 2 and values.get("window_index") == index:
+            level, values = self._statuses.get(self._pidoc, (0, {}))
+            if level >= 2 and values.get("window_index") == index:            # ERROR
                 raise LoopFailed(f"{tables.PIDOC_NODE}: window {index} failed to train")
-            return index in self._training and self._status(
-                tables.CONTROLLER_NODE, graph.CONTROLLER_TASK).get(
-                "trajectories_received", 0) >= index + 1
+            return index in self._training and \
+                self._values(self._controller).get("trajectories_received", 0) >= index + 1
         self._wait(trained, f"PIDOC's trajectory for episode {index}", started)
         return self._training[index]
 
     def _reset_sim(self, index: int) -> None:
         if not self._reset.wait_for_service(timeout_sec=10.0):
-            raise LoopFailed(f"{self._graph.RESET} did not come up")
+            raise LoopFailed(f"{self._reset.service_name} did not come up")
         future = self._reset.call_async(self._trigger.Request())
         self._wait(future.done, f"the reset before episode {index}", time.monotonic())
         if not future.result().success:
@@ -259,26 +261,20 @@ class _Session:
 
     def _on_sample(self, msg) -> None:
         u = msg.effort[0] if len(msg.effort) else 0.0
-        self._samples.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-                              msg.position[0], msg.velocity[0], u, time.monotonic()))
+        self._samples.append((self._nanoseconds(msg.header.stamp), msg.position[0],
+                              msg.velocity[0], u, time.monotonic()))
 
     def _on_command(self, msg) -> None:
         self._commands += 1
         if len(msg.position) == 1:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            self._references[stamp] = msg.position[0]
+            self._references[self._nanoseconds(msg.header.stamp)] = msg.position[0]
 
     def _on_diagnostics(self, msg) -> None:
-        graph = self._graph
-        training = graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK)
-        reports = {graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): "control",
-                   graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK): "plant"}
         for status in msg.status:
             values = status_values(status)
-            self._statuses[status.name] = (status.level[0] if isinstance(status.level, bytes)
-                                           else status.level, values)
-            if status.name == training and "iterations" in values:
+            self._statuses[status.name] = (status.level[0], values)      # level: one byte
+            if status.name == self._pidoc and "iterations" in values:
                 self._training[int(values["window_index"])] = values
-            elif status.name in reports and "report" in values:
-                self._reports.setdefault(int(values["report"]), {})[reports[status.name]] = \
-                    values
+            elif status.name in self._monitor and "report" in values:
+                self._reports.setdefault(int(values["report"]), {})[
+                    self._monitor[status.name]] = values

@@ -57,14 +57,19 @@ def plot_trajectory(path, t, trajectory, x_free, v_free, amplitude: float,
     fig.savefig(path, dpi=110)
 
 
+def _desired_circle(ax, amplitude: float) -> None:
+    """x_D = amplitude sin t in the phase plane: the circle of radius amplitude."""
+    angle = np.linspace(0.0, 2.0 * np.pi, 400)
+    ax.plot(amplitude * np.sin(angle), amplitude * np.cos(angle), "k--", lw=1,
+            label=f"desired {amplitude:g} sin t")
+
+
 def plot_episodes(path, episodes, amplitude: float, title: str = "") -> None:
     """The closed loop, one line per episode (label, t, x, x', u): the plant's phase portrait
     over the desired circle, x(t) against amplitude sin t, and the force u(t)."""
     fig = new_figure(14.0, 4.2)
     phase, position, force = fig.subplots(1, 3)
-    angle = np.linspace(0.0, 2.0 * np.pi, 400)
-    phase.plot(amplitude * np.sin(angle), amplitude * np.cos(angle), "k--", lw=1,
-               label=f"desired {amplitude:g} sin t")
+    _desired_circle(phase, amplitude)
     longest = max(episodes, key=lambda episode: episode[1][-1])[1]
     position.plot(longest, amplitude * np.sin(longest), "k--", lw=1, label="desired")
     for label, t, x, x_dot, effort in episodes:
@@ -88,9 +93,7 @@ def plot_comparison(path, traces, rmse_by_row, amplitude: float) -> None:
     its phase portraits, and the RMSE of every row."""
     fig = new_figure(16.0, 5.0)
     error, phase, bars = fig.subplots(1, 3, width_ratios=(1.0, 1.0, 1.2))
-    angle = np.linspace(0.0, 2.0 * np.pi, 400)
-    phase.plot(amplitude * np.sin(angle), amplitude * np.cos(angle), "k--", lw=1,
-               label="desired")
+    _desired_circle(phase, amplitude)
     for label, t, x, x_dot in traces:
         error.semilogy(t, np.maximum(np.abs(x - amplitude * np.sin(t)), 1e-6), lw=0.8,
                        label=label)

@@ -20,6 +20,11 @@ def to_duration(seconds: float) -> Duration:
     return Duration(sec=total // NANO, nanosec=total % NANO)
 
 
+def nanoseconds(stamp) -> int:
+    """A Time as integer nanoseconds: an exact key for matching stamps."""
+    return stamp.sec * NANO + stamp.nanosec
+
+
 def seconds(stamp) -> float:
     """A Time or Duration as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

@@ -27,7 +27,7 @@ from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .messages import NANO, seconds, trajectory_arrays
+from .messages import NANO, nanoseconds, seconds, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
@@ -99,7 +99,7 @@ class PidocMonitor(Node):
             self._references.clear()
         self._latest_command = t
         if len(msg.position) == 1 and math.isfinite(msg.position[0]):
-            self._references[_nanoseconds(msg.header.stamp)] = msg.position[0]
+            self._references[nanoseconds(msg.header.stamp)] = msg.position[0]
             if len(self._references) > PLANT_HISTORY:
                 for stamp in sorted(self._references)[:PLANT_HISTORY // 10]:
                     del self._references[stamp]
@@ -188,10 +188,6 @@ class PidocMonitor(Node):
 
     def close(self) -> int:
         return EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
-
-
-def _nanoseconds(stamp) -> int:
-    return stamp.sec * NANO + stamp.nanosec
 
 
 class _ReportWriter:
