@@ -17,7 +17,7 @@ TINY = ["--max-iter", "3", "--jobs", "2"]
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
+    out = tmp_path_factory.mktemp("reproduce") / "not" / "yet"     # --out is created
     assert main(TINY + ["--out", str(out)]) == 0
     return out
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pidoc_ros.core.files import from_json, to_json, write_whole
+from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
 
 from .episodes import LoopSpec, run_loop
 from .flags import OneLineParser
@@ -228,9 +228,10 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     rows = _check(parser, args)
+    if (problem := why_unwritable(args.output_dir, "directory")) is not None:
+        parser.error(f"--output-dir {args.output_dir}: {problem}")
     if args.run_row is not None:
         return run_row(ROWS[args.run_row], args)
-    args.output_dir.mkdir(parents=True, exist_ok=True)
     base_domain = args.domain_id if args.domain_id is not None else 101 + os.getpid() % 100
     stopping: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):

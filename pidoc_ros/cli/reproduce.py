@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
+from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.paper.experiments import EXPERIMENTS
 from pidoc_ros.paper.report import write_outputs
 from pidoc_ros.paper.sweep import SweepOutcome, planned_runs, sweep
@@ -57,6 +58,8 @@ def main(argv=None) -> int:
             base.replace(seed=seed)                  # refuses a bad seed before any run
     except ConfigError as error:
         parser.error(str(error))
+    if (problem := why_unwritable(args.out, "directory")) is not None:
+        parser.error(f"--out {args.out}: {problem}")
 
     names = list(EXPERIMENTS) if args.experiment == "all" else [args.experiment]
     runs_dir = args.out / "runs"

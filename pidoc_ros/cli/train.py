@@ -7,7 +7,7 @@ import sys
 import time
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
-from pidoc_ros.core.files import to_json
+from pidoc_ros.core.files import to_json, why_unwritable
 
 from .flags import OneLineParser, add_setting_flags
 
@@ -39,6 +39,10 @@ def main(argv=None) -> int:
         cfg = config_from_args(args)
     except ConfigError as error:
         parser.error(str(error))
+    for option, path in (("--json", args.json), ("--save", args.save), ("--plot", args.plot)):
+        problem = None if path in (None, "-") else why_unwritable(path, "file")
+        if problem is not None:
+            parser.error(f"{option} {path}: {problem}")
     from pidoc_ros.core.offline import run_offline  # torch loads once the flags are good
 
     try:

@@ -1,11 +1,14 @@
-"""Result files: written whole or not at all, and strict JSON."""
+"""Result files: written whole or not at all, checked writable before the work, and strict
+JSON."""
 from __future__ import annotations
 
 import json
 import math
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 
 def write_whole(path, write: Callable[[Path], None]) -> None:
@@ -18,6 +21,37 @@ def write_whole(path, write: Callable[[Path], None]) -> None:
         os.replace(partial, path)
     finally:
         partial.unlink(missing_ok=True)
+
+
+def why_unwritable(path, kind: Literal["file", "directory"]) -> str | None:
+    """Why `path` cannot be written as a `kind`, or None: commands ask before their long work,
+    not after it. A directory is created, as the commands create theirs; a file's directory
+    must exist, as nothing that writes a file (`write_whole` included) makes one. Tried with
+    a probe file, since os.access passes root on a read-only mount."""
+    path = Path(path)
+    if kind == "directory":
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            return "it is not a directory"
+        except OSError as error:
+            return f"cannot create it: {error.strerror}"
+        return _cannot_write_in(path, "it")
+    if path.is_dir():
+        return "it is a directory"
+    if not path.parent.exists():
+        return f"directory {path.parent} does not exist"
+    return _cannot_write_in(path.parent, str(path.parent))
+
+
+def _cannot_write_in(directory: Path, called: str) -> str | None:
+    """What the OS says to a probe file made and removed in `directory`, or None; the probe is
+    hidden and uniquely named, so that neither globs nor a second command see it."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".write_test_"):
+            return None
+    except OSError as error:
+        return f"cannot write in {called}: {error.strerror}"
 
 
 def to_json(value, indent: int | None = 2) -> str:
