@@ -6,6 +6,11 @@ controller's vdp/command plus the external vdp/force (each a zero-order hold, ba
 none has come for `force_timeout`). With `lockstep` the step after sample k waits for the
 command stamped with sample k's time (up to `lockstep_timeout`, then the last command is held
 and counted as missed). The service vdp_sim/reset starts a new episode from (x0, v0) at t = 0.
+
+Nothing it is sent stops it: forces and commands beyond `force_limit` (or not finite, or
+without the joint) are refused and counted, and a step the integrator fails on is taken again
+from the state before it, without the inputs that made it fail. A reader that cannot keep up
+holds stepping back (`flow`) rather than losing samples; that is counted too.
 """
 from __future__ import annotations
 
@@ -22,17 +27,20 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from pidoc_ros.core.plant import add_relative_noise
+from pidoc_ros.online.samples import force_problem
 from pidoc_ros.ros import graph, tables
 from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
-from pidoc_ros.ros.messages import to_time
+from pidoc_ros.ros.flow import flush, try_publish
+from pidoc_ros.ros.messages import command_from, nanoseconds, to_time
 from pidoc_ros.ros.parameters import declare_parameters, parameter_values
-from pidoc_ros.ros.runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
+from pidoc_ros.ros.runner import EXIT_OK, run_node, steady_timer
 from sim_node.vdp import VdpStepper
 
 TICK_S = 0.01               # how often the executor hands the stepping loop a slice of time
 SLICE_S = 0.008             # wall time one slice may take before other callbacks get their turn
 REPORT_PERIOD_S = 5.0
 STATUS_PERIOD_S = 1.0
+LOG_THROTTLE_S = 5.0
 
 
 class VdpSim(Node):
@@ -47,12 +55,16 @@ class VdpSim(Node):
         self._dt, self._duration, self._noise = p["dt"], p["duration"], p["noise"]
         self._initial = (p["x0"], p["v0"])
         self._rng = np.random.default_rng(p["seed"])
-        self._force_timeout = p["force_timeout"]
+        self._force_timeout, self._force_limit = p["force_timeout"], p["force_limit"]
         self._lockstep, self._lockstep_timeout = p["lockstep"], p["lockstep_timeout"]
         self._force, self._force_received = 0.0, -math.inf
         self._command, self._command_received, self._command_for = 0.0, -math.inf, None
         self._forces_rejected = self._commands_rejected = self._commands_missed = 0
-        self._commands_received = self._episodes = 0
+        self._commands_received = self._commands_unmatched = self._episodes = 0
+        self._integrator_failures, self._last_failure = 0, ""
+        self._held_back, self._held_back_s = 0, 0.0     # publish attempts a full reader refused
+        self._unsent: JointState | None = None          # the sample a full reader held back
+        self._reported_problems = (0, 0, 0)
         self._waiting_for = p["wait_for_subscribers"]
         self._start_episode(p["mu"])
 
@@ -81,7 +93,7 @@ class VdpSim(Node):
         self._clock_step = -1               # the step whose time /clock last carried
         self._answered = None               # lock-step: the stamp waited for, and since when
         self._finished = False
-        self._error: str | None = None
+        self._unsent = None
         self._reported = (time.monotonic(), 0)
         self._set_pacing(self.get_parameter("real_time_factor").value)
 
@@ -112,27 +124,38 @@ class VdpSim(Node):
                 self._lockstep, self._answered = param.value, None
             elif param.name == "lockstep_timeout":
                 self._lockstep_timeout = param.value
+            elif param.name == "force_limit":
+                self._force_limit = param.value
 
     def _on_force(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
+        problem = force_problem(msg.data, self._force_limit)
+        if problem is not None:
             self._forces_rejected += 1
-            self.get_logger().warning(f"ignoring non-finite force {msg.data} "
-                                   f"({self._forces_rejected} so far)", throttle_duration_sec=5.0)
+            self.get_logger().warning(f"refusing force {msg.data:g}: {problem} (|u| <= "
+                                      f"force_limit {self._force_limit:g}; "
+                                      f"{self._forces_rejected} refused so far)",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
             return
         self._force, self._force_received = msg.data, time.monotonic()
 
     def _on_command(self, msg: JointState) -> None:
-        if len(msg.effort) != 1 or not math.isfinite(msg.effort[0]):
+        """A controller's force; in lock-step only the answer to the sample waited for (a
+        command for any other stamp is a late or a stray one, and is counted)."""
+        command = command_from(msg, self._force_limit)
+        if isinstance(command, str):
             self._commands_rejected += 1
-            self.get_logger().warning(f"ignoring a command without one finite effort "
-                                      f"({list(msg.effort)}; {self._commands_rejected} so far)",
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(f"refusing a command: {command} (effort "
+                                      f"{list(msg.effort)}; {self._commands_rejected} refused "
+                                      "so far)", throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        stamp = nanoseconds(msg.header.stamp)
+        if self._lockstep and (self._answered is None or stamp != self._answered[0]):
+            self._commands_unmatched += 1
             return
         self._commands_received += 1
-        self._command, self._command_received = msg.effort[0], time.monotonic()
-        self._command_for = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        if self._lockstep and self._answered is not None and \
-                self._command_for == self._answered[0] and self._steps_due(time.monotonic()) > 0:
+        self._command, self._command_received, self._command_for = \
+            command, time.monotonic(), stamp
+        if self._lockstep and self._steps_due(time.monotonic()) > 0:
             self._lockstep_step()
 
     def _steps_due(self, now: float) -> int:
@@ -183,11 +206,13 @@ class VdpSim(Node):
 
     def _lockstep_step(self) -> None:
         if self._advance():
-            stamp = self._time_reached()
-            self._answered = ((stamp.sec, stamp.nanosec), time.monotonic())
+            self._answered = (nanoseconds(self._time_reached()), time.monotonic())
 
     def _advance(self) -> bool:
-        """The next sample, while the duration allows; False once stepping has stopped."""
+        """The next sample, while the duration allows; False once stepping has stopped, or
+        while a reader holds the last one back."""
+        if self._unsent is not None:
+            return self._send_unsent()
         if self._duration_reached():
             self._finished = True
             self.get_logger().info(f"duration {self._duration} s reached after "
@@ -233,17 +258,37 @@ class VdpSim(Node):
             force = self._applied_force()
             try:
                 self._stepper.advance_to(self._step * self._dt, force)
-            except (RuntimeError, ValueError) as error:
-                self._finished, self._error = True, str(error)
-                self.get_logger().error(f"simulation stopped: {error}")
+            except RuntimeError as error:
+                self._refuse_inputs(error)
                 return False
         t = self._step * self._dt
         x, x_dot = self._stepper.state
         charge = float(add_relative_noise(x, self._noise, self._rng))
-        sample = JointState(name=[graph.JOINT], position=[charge], velocity=[x_dot],
-                            effort=[force])
-        sample.header.stamp = to_time(t)
-        self._charge_pub.publish(sample)
+        self._unsent = JointState(name=[graph.JOINT], position=[charge], velocity=[x_dot],
+                                  effort=[force])
+        self._unsent.header.stamp = to_time(t)
+        return self._send_unsent()
+
+    def _refuse_inputs(self, error: RuntimeError) -> None:
+        """The step failed under these inputs: drop them, keep the state, step again."""
+        self._integrator_failures += 1
+        self._last_failure = str(error)
+        self._force = self._command = 0.0
+        self.get_logger().error(f"{error}; refusing the force and command that caused it "
+                                f"and stepping on from there ({self._integrator_failures} "
+                                "failures so far)")
+
+    def _send_unsent(self) -> bool:
+        started = time.monotonic()
+        if not try_publish(self._charge_pub, self._unsent):
+            self._held_back += 1
+            self._held_back_s += time.monotonic() - started
+            self.get_logger().warning(
+                f"a reader of {self._charge_pub.topic_name} is not taking samples (its queue "
+                f"is full); stepping waits for it (held back {self._held_back_s:.1f} s so far)",
+                throttle_duration_sec=LOG_THROTTLE_S)
+            return False
+        self._unsent = None
         self._step += 1
         return True
 
@@ -258,11 +303,29 @@ class VdpSim(Node):
                   "forces_rejected": self._forces_rejected, "command": self._command,
                   "commands_received": self._commands_received,
                   "commands_rejected": self._commands_rejected,
-                  "commands_missed": self._commands_missed, "lockstep": self._lockstep,
-                  "episode": self._episodes}
-        level, message = ("ERROR", self._error) if self._error else ("OK", state)
+                  "commands_missed": self._commands_missed,
+                  "commands_unmatched": self._commands_unmatched, "lockstep": self._lockstep,
+                  "episode": self._episodes, "integrator_failures": self._integrator_failures,
+                  "last_integrator_failure": self._last_failure,
+                  "held_back": self._held_back, "held_back_s": self._held_back_s}
         self._diagnostics_pub.publish(diagnostic_array(
-            self._time_reached(), [diagnostic_status(self._status_name, level, message, values)]))
+            self._time_reached(),
+            [diagnostic_status(self._status_name, *self._level(state), values)]))
+
+    def _level(self, state: str) -> tuple[str, str]:
+        """ERROR while the integrator failed since the last status, WARN while inputs were
+        refused or a reader held stepping back since then, OK otherwise."""
+        problems = (self._integrator_failures, self._forces_rejected + self._commands_rejected,
+                    self._held_back)
+        new = [now - then for now, then in zip(problems, self._reported_problems)]
+        self._reported_problems = problems
+        if new[0]:
+            return "ERROR", f"{state}; integrator failed: {self._last_failure}"
+        if new[1]:
+            return "WARN", f"{state}; {new[1]} forces or commands refused"
+        if new[2]:
+            return "WARN", f"{state}; held back by a reader of vdp/charge"
+        return "OK", state
 
     def _report(self, now: float) -> None:
         then, count = self._reported
@@ -273,8 +336,11 @@ class VdpSim(Node):
             self._reported = (now, self._step)
 
     def close(self) -> int:
-        """Non-zero when the integrator failed during the run."""
-        return EXIT_FAILED if self._error else EXIT_OK
+        """The last status, taken by its readers before the node goes (a demo reports the
+        final count from it)."""
+        self._status()
+        flush(self._diagnostics_pub)
+        return EXIT_OK
 
 
 def main(args=None) -> int:

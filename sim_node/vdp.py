@@ -17,6 +17,7 @@ class VdpStepper:
     The integrator keeps its state between steps while nothing changes, so with u = 0 the
     samples are those of `simulate` on the same grid. A change of force or of mu is a
     discontinuity of the right-hand side: the integrator restarts from the current state.
+    A step that fails leaves the state as it was before it, so the caller can go on.
     """
 
     def __init__(self, mu: float, x0: float, v0: float, t0: float = 0.0):
@@ -56,13 +57,18 @@ class VdpStepper:
             raise ValueError(f"t_end must be after the current time {self.t} (got {t_end})")
         if not math.isfinite(force):
             raise ValueError(f"force must be finite (got {force})")
+        before = (self._solver.y.copy(), self.t, self._force)
         if force != self._force:
             self._force = float(force)
             self._restart(self._solver.y.copy(), self.t)
         self._solver.integrate(t_end)
         if not self._solver.successful():
-            raise RuntimeError(f"LSODA failed at t = {self.t:.6g} s (return code "
-                               f"{self._solver.get_return_code()})")
+            code = self._solver.get_return_code()
+            failed_at = self.t
+            state, t, self._force = before
+            self._restart(state, t)
+            raise RuntimeError(f"LSODA failed at t = {failed_at:.6g} s under force {force:.6g} "
+                               f"(return code {code}); the state before the step is kept")
         return (self.t, *self.state)
 
     def _restart(self, state: np.ndarray, t: float) -> None:

@@ -1,7 +1,7 @@
 """The architecture as a test: each layer imports only the layers below it, the pure layers
 never touch ROS, and no module imports itself back through others.
 
-    cli  >  ros  >  online, paper  >  core           sim_node  >  ros, core
+    cli  >  ros  >  online, paper  >  core           sim_node  >  ros, online, core
 """
 import ast
 import subprocess
@@ -20,7 +20,7 @@ ALLOWED = {                       # a module under the key may import project mo
     "pidoc_ros.cli": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.paper", "pidoc_ros.ros",
                       "pidoc_ros.cli"),
     "pidoc_ros": (),
-    "sim_node": ("pidoc_ros.core", "pidoc_ros.ros", "sim_node"),
+    "sim_node": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", "sim_node"),
 }
 PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.paper")
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")

@@ -70,8 +70,10 @@ def test_bad_samples_are_dropped_and_counted_and_a_restart_begins_a_new_buffer(l
 
 
 def test_a_diverging_run_publishes_nothing_reports_error_and_the_node_goes_on(listener):
-    pidoc = start_node("pidoc", layers=1, neurons=4, window=20, hop=20, max_iter=5)
-    huge = [sample(0.1 * k, (1e39,)) for k in range(20)]          # finite, but not in float32
+    # finite, and within a bound raised for the test, but not in float32
+    pidoc = start_node("pidoc", layers=1, neurons=4, window=20, hop=20, max_iter=5,
+                       sample_bound=1e40)
+    huge = [sample(0.1 * k, (1e39,)) for k in range(20)]
     fine = [sample(2.0 + 0.1 * k, (math.sin(0.1 * k),)) for k in range(20)]
     publisher = publish_when_matched(listener, huge)
     status = last_pidoc_status(listener, lambda s: s.get("windows_filled") == "1"

@@ -81,3 +81,14 @@ def test_noise_is_multiplicative_and_seeded():
     relative = (noisy - x)[x != 0] / x[x != 0]
     assert relative.std() == pytest.approx(0.1, rel=0.05)
     np.testing.assert_array_equal(add_relative_noise(x, 0.0, np.random.default_rng(0)), x)
+
+
+def test_a_step_the_integrator_fails_on_keeps_the_state_and_the_next_one_goes_on():
+    stepper = VdpStepper(1.0, 1.0, 0.0)
+    stepper.advance_to(0.01)
+    before = (stepper.t, *stepper.state)
+    with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="state before the step"):
+        stepper.advance_to(0.02, 1e300)                # finite, and beyond LSODA
+    assert (stepper.t, *stepper.state) == before
+    _, x, v = simulate(1.0, 1.0, 0.0, np.array([0.0, 0.01, 0.02]))
+    assert stepper.advance_to(0.02)[1:] == pytest.approx((x[2], v[2]), abs=1e-6)

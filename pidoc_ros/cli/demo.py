@@ -26,7 +26,6 @@ from .processes import Child, graph_environment, node_child, start, status_value
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
-FINAL_COUNT_WAIT_S = 2.0
 PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
 
 
@@ -36,6 +35,7 @@ class Observed:
     training: dict[float, dict] = field(default_factory=dict)
     pidoc: dict = field(default_factory=dict)
     sim: dict = field(default_factory=dict)
+    monitor: dict = field(default_factory=dict)
 
 
 DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
@@ -114,8 +114,9 @@ def children(args: argparse.Namespace, out: Path) -> list[Child]:
 
 
 class Follower:
-    """What the demo reads on /diagnostics: the monitor's figures per window, pidoc's training
-    figures per window and its counts, the simulator's count."""
+    """What the demo reads on /diagnostics: the monitor's figures per window and its counts,
+    pidoc's training figures per window and its counts, the simulator's count (the last of
+    each comes as its node stops)."""
 
     def __init__(self):
         from pidoc_ros.ros import graph  # rclpy: only once the children are forked
@@ -126,6 +127,7 @@ class Follower:
             graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK): self._on_plant,
             graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK): self._on_training,
             graph.status_name(tables.SIM_NODE, graph.PLANT_TASK): self._on_sim,
+            graph.status_name(tables.MONITOR_NODE, graph.MONITOR_INPUT_TASK): self._on_monitor,
         }
 
     def on_diagnostics(self, msg) -> None:
@@ -158,34 +160,35 @@ class Follower:
     def _on_sim(self, values: dict) -> None:
         self.seen.sim = values
 
+    def _on_monitor(self, values: dict) -> None:
+        self.seen.monitor = values
+
 
 def follow(args: argparse.Namespace, kids: list[Child], domain: int,
            stop: Callable[[], bool]) -> tuple[Observed, str]:
     """Listen on /diagnostics until the windows are done, a node dies, the time is up or the
-    user stops; what was seen and how it ended. Imports rclpy only now: the children were
-    forked while this process had no threads (a forked child of a threaded process may
-    deadlock before exec)."""
+    user stops, then stop the nodes while still listening, for their final counts; what was
+    seen and how it ended. Imports rclpy only now: the children were forked while this
+    process had no threads (a forked child of a threaded process may deadlock before exec)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
     from pidoc_ros.ros import graph
+    from pidoc_ros.ros.runner import executor
 
     follower = Follower()
     rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("pidoc_demo", start_parameter_services=False)
     node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, follower.on_diagnostics,
                              graph.DIAGNOSTICS_QOS)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+    spinner = executor()
+    spinner.add_node(node)
     try:
-        outcome = _wait_for_windows(args, kids, executor, follower, stop)
-        if outcome == "done":                   # the simulator's final count, for the summary
-            _spin_until(executor, lambda: follower.seen.sim.get("state") == "finished",
-                        FINAL_COUNT_WAIT_S)
+        outcome = _wait_for_windows(args, kids, spinner, follower, stop)
     finally:
+        stop_all(kids, while_waiting=lambda: spinner.spin_once(timeout_sec=0.05))
         node.destroy_node()
         rclpy.try_shutdown()
     return follower.seen, outcome
@@ -205,12 +208,6 @@ def _wait_for_windows(args, kids: list[Child], executor, follower: Follower, sto
         if follower.windows_complete() >= args.windows:
             return "done"
     return "timeout"
-
-
-def _spin_until(executor, condition: Callable[[], bool], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
 
 
 def summary_rows(seen: Observed) -> list[dict]:
@@ -242,17 +239,22 @@ def print_summary(rows, seen: Observed, kids: list[Child]) -> None:
               f"| {cell(r['control_rmse_x'], '.4g')} | {cell(r['control_rmse_xddot'], '.4g')} "
               f"| {cell(r['control_radius_mean'], '.4g')} | {cell(r['control_period_s'], '.4g')} "
               f"| {cell(r['control_phase_lag_s'], '.3g')} | {cell(r['plant_rmse_x'], '.4g')} |")
-    sent = seen.sim.get("samples_published")
-    accepted = seen.pidoc.get("samples_accepted")
     print()
-    print(f"samples: vdp_sim published {cell(sent, '.0f')}, pidoc accepted "
-          f"{cell(accepted, '.0f')}, "
-          f"dropped {cell(seen.pidoc.get('samples_dropped'), '.0f')}, windows skipped "
+    print(f"samples: vdp_sim published {_count(seen.sim, 'samples_published', tables.SIM_NODE)}"
+          f", pidoc accepted {_count(seen.pidoc, 'samples_accepted', tables.PIDOC_NODE)}, "
+          f"dropped {cell(seen.pidoc.get('samples_dropped'), '.0f')}, pidoc_monitor received "
+          f"{_count(seen.monitor, 'samples_received', tables.MONITOR_NODE)}; windows skipped "
           f"{cell(seen.pidoc.get('windows_skipped'), '.0f')}")
     print("peak memory: " + ", ".join(f"{c.name} {c.peak_rss_kb / 1024:.0f} MiB" for c in kids))
     paths = sorted({r["kernel"] for r in rows if r["kernel"] is not None})
     print(f"network computed on the {' and '.join(paths) or '(unknown)'} path "
           "(c: the CPU kernel; torch: tensor operations, about 3x slower)")
+
+
+def _count(status: dict, key: str, node: str) -> str:
+    """A node's final count, or why there is none."""
+    value = status.get(key)
+    return f"{value:.0f}" if value is not None else f"? ({node}'s last status did not arrive)"
 
 
 def main(argv=None) -> int:
@@ -305,7 +307,7 @@ def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,
         "exit_codes": {c.name: c.exit_code for c in kids},
         "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in kids},
         "samples_published": seen.sim.get("samples_published"),
-        "pidoc_status": seen.pidoc}))
+        "pidoc_status": seen.pidoc, "monitor_status": seen.monitor}))
 
 
 def print_failed_logs(kids: list[Child], outcome: str) -> None:

@@ -128,7 +128,6 @@ class Recorder:
     def __init__(self, spec: LoopSpec, run: LoopRun, domain: int, stop, on_episode):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
@@ -136,6 +135,7 @@ class Recorder:
 
         from pidoc_ros.ros import graph
         from pidoc_ros.ros.messages import nanoseconds
+        from pidoc_ros.ros.runner import executor
 
         self._spec, self._run, self._stop, self._on_episode = spec, run, stop, on_episode
         self._rclpy, self._trigger, self._nanoseconds = rclpy, Trigger, nanoseconds
@@ -163,7 +163,7 @@ class Recorder:
         self._node.create_subscription(JointState, graph.COMMAND, self._on_command,
                                        graph.COMMAND_QOS)
         self._reset = self._node.create_client(Trigger, graph.RESET)
-        self._executor = SingleThreadedExecutor()
+        self._executor = executor()
         self._executor.add_node(self._node)
 
     def run(self) -> None:

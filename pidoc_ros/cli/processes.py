@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,13 +35,16 @@ class Child:
     exit_code: int | None = None
 
     def sample_memory(self) -> None:
+        self.peak_rss_kb = max(self.peak_rss_kb, self.memory_kb("VmHWM"))
+
+    def memory_kb(self, field: str = "VmRSS") -> int:
+        """A memory figure of /proc/PID/status (VmRSS: now; VmHWM: the peak); 0 once gone."""
         try:
             status = Path(f"/proc/{self.process.pid}/status").read_text()
         except OSError:
-            return
-        for line in status.splitlines():
-            if line.startswith("VmHWM:"):
-                self.peak_rss_kb = max(self.peak_rss_kb, int(line.split()[1]))
+            return 0
+        return next((int(line.split()[1]) for line in status.splitlines()
+                     if line.startswith(f"{field}:")), 0)
 
     def exited(self) -> bool:
         return self.process is not None and self.process.poll() is not None
@@ -97,9 +101,11 @@ def start(child: Child, env: dict) -> None:
                                          preexec_fn=_parent_death_signal)
 
 
-def stop_all(kids: list[Child]) -> None:
-    """SIGINT, then SIGTERM, then SIGKILL, each to the whole process group."""
+def stop_all(kids: list[Child], while_waiting: Callable[[], None] | None = None) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL, each to the whole process group. `while_waiting`
+    (spinning a listener, say) runs while they stop: a node's last status comes then."""
     running = [c for c in kids if c.process is not None]
+    pause = while_waiting or (lambda: time.sleep(0.05))
     for sig, grace in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]),
                        (signal.SIGKILL, 5.0)):
         alive = [c for c in running if c.process.poll() is None]
@@ -110,11 +116,8 @@ def stop_all(kids: list[Child]) -> None:
             except ProcessLookupError:
                 pass
         deadline = time.monotonic() + grace
-        for child in alive:
-            try:
-                child.process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
+        while any(c.process.poll() is None for c in alive) and time.monotonic() < deadline:
+            pause()
     for child in running:
         child.exit_code = child.process.wait()
 

@@ -1,16 +1,17 @@
 """Cutting a stream of plant samples into training windows, counting what is dropped.
 
 Samples are kept by their stamps, so irregular spacing is fine (the network's input is
-time). Bad samples are dropped with a reason; time going backwards means the simulator
-restarted, and a new buffer begins.
+time). Samples that cannot be read are dropped by the caller with a reason (`drop`); the
+`Timeline` drops strays and says when time has really started over, and a new buffer begins.
 """
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+
+from .samples import Sample, Timeline
 
 
 @dataclass(frozen=True)
@@ -22,21 +23,29 @@ class Window:
 
 
 class Windower:
-    """Buffers (t, x, x') samples and hands out a window of `size` every `hop` samples."""
+    """Buffers samples and hands out a window of `size` every `hop` samples."""
 
     def __init__(self, size: int, hop: int):
         self.resize(size, hop)
+        self.timeline = Timeline()
         self._samples: list[tuple[float, float, float]] = []
         self._skip = 0                       # samples between windows when hop > size
-        self._last_t = -math.inf
+        self._rejected = Counter()
         self.accepted = 0
-        self.dropped = Counter()
-        self.restarts = 0
         self.windows = 0
 
     @property
     def buffered(self) -> int:
         return len(self._samples)
+
+    @property
+    def dropped(self) -> Counter:
+        """Every sample not used, by reason."""
+        return self._rejected + self.timeline.dropped
+
+    @property
+    def restarts(self) -> int:
+        return self.timeline.restarts
 
     def resize(self, size: int, hop: int) -> None:
         """New sizes apply from the next window; the samples buffered so far stay."""
@@ -46,26 +55,25 @@ class Windower:
             raise ValueError(f"hop must be >= 1 sample (got {hop})")
         self.size, self.hop = size, hop
 
-    def add(self, t: float, positions, velocities) -> Window | None:
-        """Take one sample; return the window it completes, if any."""
-        reason = _problem(t, positions, velocities)
-        if reason is None and t <= self._last_t:
-            if t == self._last_t:
-                reason = "duplicate_stamp"
-            else:
-                self.restarts += 1
-                self.dropped["discarded_on_restart"] += len(self._samples)
-                self._samples.clear()
-                self._skip = 0
-        if reason is not None:
-            self.dropped[reason] += 1
-            return None
-        self._last_t = t
+    def drop(self, reason: str) -> None:
+        self._rejected[reason] += 1
+
+    def add(self, sample: Sample) -> list[Window]:
+        """Take one sample; the windows it completes (a new time base can hand on several
+        held samples at once)."""
+        restarted, samples = self.timeline.admit(sample)
+        if restarted:
+            self._rejected["discarded_on_restart"] += len(self._samples)
+            self._samples.clear()
+            self._skip = 0
+        return [window for s in samples if (window := self._take(s)) is not None]
+
+    def _take(self, sample: Sample) -> Window | None:
         self.accepted += 1
         if self._skip:
             self._skip -= 1
             return None
-        self._samples.append((t, positions[0], velocities[0] if len(velocities) else math.nan))
+        self._samples.append((sample.t, sample.x, sample.x_dot))
         if len(self._samples) < self.size:
             return None
         t_arr, x_arr, v_arr = np.array(self._samples[:self.size]).T
@@ -74,14 +82,3 @@ class Windower:
         del self._samples[:self.hop]
         self._skip = max(0, self.hop - self.size)
         return window
-
-
-def _problem(t, positions, velocities) -> str | None:
-    """Why a sample cannot be used (the key it is counted under), or None."""
-    if not math.isfinite(t):
-        return "bad_stamp"
-    if len(positions) == 0 or len(velocities) not in (0, len(positions)):
-        return "malformed"
-    if not all(math.isfinite(v) for v in (positions[0], *velocities[:1])):
-        return "not_finite"
-    return None

@@ -30,7 +30,8 @@ from pidoc_ros.core.control import (
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .messages import seconds, trajectory_arrays
+from .flow import flush, try_publish
+from .messages import sample_from, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
 
@@ -79,6 +80,7 @@ class VdpController(Node):
                                                        values["amplitude"])
         self._gains = Gains(values["kp"], values["kd"], values["mu_model"], values["u_max"])
         self._wait_for_readers = values["wait_for_readers"]
+        self._sample_bound = values["sample_bound"]
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -95,16 +97,11 @@ class VdpController(Node):
 
     def _on_sample(self, msg: JointState) -> None:
         started = time.perf_counter()
-        if graph.JOINT not in msg.name:
+        sample = sample_from(msg, self._sample_bound)
+        if isinstance(sample, str) or math.isnan(sample.x_dot):     # the laws need x'
             self._samples_dropped += 1
             return
-        joint = msg.name.index(graph.JOINT)
-        if len(msg.position) <= joint or len(msg.velocity) <= joint or not (
-                math.isfinite(msg.position[joint]) and math.isfinite(msg.velocity[joint])):
-            self._samples_dropped += 1
-            return
-        command = self._command(seconds(msg.header.stamp), msg.position[joint],
-                                msg.velocity[joint])
+        command = self._command(sample.t, sample.x, sample.x_dot)
         command.header.stamp = msg.header.stamp
         self._send(command)
         self._answered += 1
@@ -125,9 +122,10 @@ class VdpController(Node):
         asked for (`wait_for_readers`: the simulator, and a recorder that needs every command)
         have matched: the first sample can arrive before discovery has told this node's
         publisher about their subscriptions, and a command sent then would be lost to them (a
-        lock-step simulator would wait `lockstep_timeout` for it)."""
-        if not self._held and self._readers_matched():
-            self._command_pub.publish(command)
+        lock-step simulator would wait `lockstep_timeout` for it). A reader whose queue is full
+        holds commands back the same way (`flow`)."""
+        if not self._held and self._readers_matched() and \
+                try_publish(self._command_pub, command):
             return
         if len(self._held) == HELD_LIMIT:
             self._held.popleft()
@@ -141,9 +139,10 @@ class VdpController(Node):
 
     def _send_held(self) -> None:
         if self._held and self._readers_matched():
-            while self._held:
-                self._command_pub.publish(self._held.popleft())
-            self._retry.cancel()
+            while self._held and try_publish(self._command_pub, self._held[0]):
+                self._held.popleft()
+            if not self._held:
+                self._retry.cancel()
 
     def _reference_at(self, t: float) -> Reference | None:
         if self._reference == "desired":
@@ -170,6 +169,8 @@ class VdpController(Node):
                                values)]))
 
     def close(self) -> int:
+        self._status()
+        flush(self._diagnostics_pub)
         return EXIT_OK
 
 

@@ -30,6 +30,7 @@ PLANT_TASK = "plant"
 TRAINING_TASK = "training"
 CONTROL_TASK = "control vs desired"
 PLANT_TRACKING_TASK = "plant vs desired"
+MONITOR_INPUT_TASK = "input"
 CONTROLLER_TASK = "control"
 
 
@@ -44,17 +45,17 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 # Reading results: latched too, with room for several that arrive while the reader is busy.
 RESULT_READER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Samples: reliable with a deep history, so that a fast simulator does not overrun a busy
-# reader between two of its turns on the executor.
-SAMPLE_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
-                        history=HistoryPolicy.KEEP_LAST)
+# Samples: reliable and KEEP_ALL on both sides (`flow`): a reader that falls behind holds the
+# simulator back instead of having its unread samples overwritten (a keep-last history,
+# however deep, drops what a slow reader has not taken yet, silently).
+SAMPLE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_ALL)
 # Forcing: the newest few; a zero-order hold uses only the latest.
 FORCE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# Commands: reliable and as deep as the samples they answer, so that a lock-step simulator never
-# waits for a command that a full queue dropped, and a reader that records every command (an
-# episode runner, the monitor) can fall a whole episode behind without losing one.
-COMMAND_QOS = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE,
-                         history=HistoryPolicy.KEEP_LAST)
+# Commands: as the samples they answer, so that a lock-step simulator never waits for a
+# command that a full queue dropped, and a reader that records every command (an episode
+# runner, the monitor) gets every one, however far behind it falls.
+COMMAND_QOS = SAMPLE_QOS
 # As rclcpp's ClockQoS: only the newest time matters, and a late one is worthless.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 # Status: reliable, so that a reader that counts (the demo, a test) misses none in a burst,

@@ -5,6 +5,8 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from pidoc_ros.online.samples import Sample, read_command, read_sample
+
 from .graph import JOINT
 
 NANO = 1_000_000_000
@@ -28,6 +30,20 @@ def nanoseconds(stamp) -> int:
 def seconds(stamp) -> float:
     """A Time or Duration as float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def sample_from(msg, bound: float) -> Sample | str:
+    """A vdp/charge JointState as a Sample, or the reason it is dropped."""
+    stamp = msg.header.stamp
+    return read_sample(stamp.sec, stamp.nanosec, msg.name, msg.position, msg.velocity,
+                       msg.effort, joint=JOINT, bound=bound)
+
+
+def command_from(msg, limit: float) -> float | str:
+    """A vdp/command JointState's force, or the reason it is refused."""
+    stamp = msg.header.stamp
+    return read_command(stamp.sec, stamp.nanosec, msg.name, msg.effort, joint=JOINT,
+                        limit=limit)
 
 
 def trajectory_msg(t: np.ndarray, trajectory: np.ndarray) -> JointTrajectory:

@@ -4,7 +4,11 @@ For every pidoc/control it computes the metrics (README, "Metrics") against pido
 and the same for the plant's vdp/charge samples over that window (with a controller running:
 also against the reference its vdp/command says it followed), and publishes them on
 /diagnostics. With `output_dir` set it also writes one JSON and one PNG per window, from a
-writer thread (matplotlib never runs inside an executor callback).
+writer thread (matplotlib never runs inside an executor callback). Once a second it reports
+what it received and dropped (`pidoc_monitor: input`).
+
+Trajectories are paired and reported in the order they came, not by their stamps alone: the
+windows of successive episodes all start at t = 0, and two may arrive close together.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import queue
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -22,18 +27,22 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from pidoc_ros.core.files import to_json, write_whole
+from pidoc_ros.core.files import to_json, why_unwritable, write_whole
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
+from pidoc_ros.online.samples import Timeline, joint_values
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .messages import NANO, nanoseconds, seconds, trajectory_arrays
+from .flow import flush
+from .messages import NANO, nanoseconds, sample_from, seconds, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
 PLANT_HISTORY = 200_000          # samples of vdp/charge kept for comparison
 PLANT_WAIT_S = 5.0               # longest a window waits for the plant's samples over it
 PLANT_WAIT_CHECK_S = 0.5
+UNPAIRED_LIMIT = 10              # trajectories kept waiting for their other half
+STATUS_PERIOD_S = 1.0
 
 
 def _ordered(values):
@@ -53,14 +62,21 @@ class PidocMonitor(Node):
         name = self.get_fully_qualified_name()
         self._control_status = graph.status_name(name, graph.CONTROL_TASK)
         self._plant_status = graph.status_name(name, graph.PLANT_TRACKING_TASK)
+        self._input_status = graph.status_name(name, graph.MONITOR_INPUT_TASK)
+        self._sample_bound = self.get_parameter("sample_bound").value
+        self.add_post_set_parameters_callback(self._apply)
+        self._timeline = Timeline()
+        self._rejected = Counter()
+        self._received = self._accepted = self._trajectories = self._unpaired_dropped = 0
+        self._reported_drops = 0
         self._plant_t: list[float] = []
         self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
         self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
         self._latest_command = -math.inf
-        self._desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self._pending_control: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        # matched pairs whose plant samples are still on their way: start -> (pair, since)
-        self._awaiting_plant: dict[float, tuple[tuple, float]] = {}
+        # (start, t, values) in the order they came, until paired with their other half
+        self._unpaired = {"control": [], "desired": []}
+        # pairs whose plant samples are still on their way: ((start, t, control, desired), since)
+        self._awaiting_plant: list[tuple[tuple, float]] = []
         self.reports = 0
         self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                           graph.DIAGNOSTICS_QOS)
@@ -75,21 +91,28 @@ class PidocMonitor(Node):
             f"{self.resolve_topic_name(graph.DESIRED)}"
             + (f"; reports in {output_dir}" if output_dir else ""))
         steady_timer(self, PLANT_WAIT_CHECK_S, self._report_ready)
+        steady_timer(self, STATUS_PERIOD_S, self._input)
+
+    def _apply(self, _params) -> None:
+        self._sample_bound = self.get_parameter("sample_bound").value
 
     def _on_sample(self, msg: JointState) -> None:
-        t = seconds(msg.header.stamp)
-        if len(msg.position) == 0 or len(msg.velocity) == 0 or \
-                not math.isfinite(msg.position[0]):
+        self._received += 1
+        sample = sample_from(msg, self._sample_bound)
+        if isinstance(sample, str):
+            self._rejected[sample] += 1
             return
-        if self._plant_t and t <= self._plant_t[-1]:      # the simulator restarted
+        restarted, samples = self._timeline.admit(sample)
+        if restarted:                                     # the simulator was reset
             self._plant_t.clear()
             self._plant.clear()
-        self._plant_t.append(t)
-        self._plant.append((msg.position[0], msg.velocity[0],
-                            msg.effort[0] if len(msg.effort) else 0.0))
+        for s in samples:
+            self._accepted += 1
+            self._plant_t.append(s.t)
+            self._plant.append((s.x, s.x_dot, 0.0 if math.isnan(s.effort) else s.effort))
         if len(self._plant_t) > PLANT_HISTORY:
             del self._plant_t[:PLANT_HISTORY // 10], self._plant[:PLANT_HISTORY // 10]
-        if self._awaiting_plant:
+        if self._awaiting_plant and samples:
             self._report_ready()
 
     def _on_command(self, msg: JointState) -> None:
@@ -98,8 +121,9 @@ class PidocMonitor(Node):
         if t <= self._latest_command:                     # a new episode
             self._references.clear()
         self._latest_command = t
-        if len(msg.position) == 1 and math.isfinite(msg.position[0]):
-            self._references[nanoseconds(msg.header.stamp)] = msg.position[0]
+        values = joint_values(msg.name, (msg.position,), graph.JOINT)
+        if not isinstance(values, str) and math.isfinite(values[0]):
+            self._references[nanoseconds(msg.header.stamp)] = values[0]
             if len(self._references) > PLANT_HISTORY:
                 for stamp in sorted(self._references)[:PLANT_HISTORY // 10]:
                     del self._references[stamp]
@@ -107,24 +131,38 @@ class PidocMonitor(Node):
             self._report_ready()
 
     def _on_desired(self, msg: JointTrajectory) -> None:
-        self._desired[seconds(msg.header.stamp)] = trajectory_arrays(msg)
-        self._match()
+        self._take("desired", msg)
 
     def _on_control(self, msg: JointTrajectory) -> None:
-        if not msg.points:
-            self.get_logger().warning("ignoring an empty control trajectory")
-            return
-        self._pending_control[seconds(msg.header.stamp)] = trajectory_arrays(msg)
-        self._match()
+        self._take("control", msg)
 
-    def _match(self) -> None:
-        """Pair each control trajectory with its desired one (same stamp)."""
-        for start in sorted(set(self._pending_control) & set(self._desired)):
-            t, control = self._pending_control.pop(start)
-            _, desired = self._desired.pop(start)
-            self._awaiting_plant[start] = ((start, t, control, desired), time.monotonic())
-        for stale in sorted(self._desired)[:-4]:
-            del self._desired[stale]
+    def _take(self, kind: str, msg: JointTrajectory) -> None:
+        try:
+            t, values = trajectory_arrays(msg)
+        except (IndexError, ValueError) as error:
+            self.get_logger().warning(f"ignoring a {kind} trajectory: {error or 'malformed'}")
+            return
+        if not len(t):
+            self.get_logger().warning(f"ignoring an empty {kind} trajectory")
+            return
+        self._trajectories += 1
+        waiting = self._unpaired[kind]
+        waiting.append((seconds(msg.header.stamp), t, values))
+        if len(waiting) > UNPAIRED_LIMIT:      # its other half was lost: bounded, and counted
+            waiting.pop(0)
+            self._unpaired_dropped += 1
+        self._pair()
+
+    def _pair(self) -> None:
+        """Each control trajectory with the first desired one of the same stamp, in order."""
+        controls, desireds = self._unpaired["control"], self._unpaired["desired"]
+        for control in list(controls):
+            match = next((d for d in desireds if d[0] == control[0]), None)
+            if match is not None:
+                controls.remove(control)
+                desireds.remove(match)
+                self._awaiting_plant.append(
+                    ((control[0], control[1], control[2], match[2]), time.monotonic()))
         self._report_ready()
 
     def _report_ready(self) -> None:
@@ -136,11 +174,12 @@ class PidocMonitor(Node):
         if self._references:
             latest = min(latest, self._latest_command)
         now = time.monotonic()
-        for start in sorted(self._awaiting_plant):
-            pair, since = self._awaiting_plant[start]
-            if latest >= pair[1][-1] - 1e-9 or now - since > PLANT_WAIT_S:
-                del self._awaiting_plant[start]
-                self._report(*pair)
+        while self._awaiting_plant:
+            pair, since = self._awaiting_plant[0]
+            if latest < pair[1][-1] - 1e-9 and now - since <= PLANT_WAIT_S:
+                break
+            self._awaiting_plant.pop(0)
+            self._report(*pair)
 
     def _report(self, start: float, t, control, desired) -> None:
         # x_D = Lam sin t, x_D' = Lam cos t: Lam exactly, at every point
@@ -186,8 +225,30 @@ class PidocMonitor(Node):
             "WARN" if ratio <= values["rmse_error"] else "ERROR"
         return level, f"rmse_x = {ratio:.3g} Lam"
 
+    def _input(self) -> None:
+        """What came in, and what was dropped: WARN while something was since the last one."""
+        dropped = self._rejected + self._timeline.dropped
+        total = sum(dropped.values()) + self._unpaired_dropped
+        values = {"samples_received": self._received, "samples_accepted": self._accepted,
+                  "samples_dropped": sum(dropped.values()),
+                  **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
+                  "samples_missing": self._timeline.missing,
+                  "buffer_restarts": self._timeline.restarts,
+                  "trajectories_received": self._trajectories,
+                  "trajectories_unpaired_dropped": self._unpaired_dropped,
+                  "windows_waiting": len(self._awaiting_plant), "reports": self.reports}
+        new, self._reported_drops = total - self._reported_drops, total
+        level, message = ("WARN", f"{new} dropped") if new else ("OK", "receiving")
+        self._pub.publish(diagnostic_array(
+            self.get_clock().now().to_msg(),
+            [diagnostic_status(self._input_status, level, message, values)]))
+
     def close(self) -> int:
-        return EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
+        """Finish the reports, and leave a last status with the final counts."""
+        code = EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
+        self._input()
+        flush(self._pub)
+        return code
 
 
 class _ReportWriter:
@@ -195,14 +256,8 @@ class _ReportWriter:
     report that cannot be written is logged and counted; the node's exit code says so."""
 
     def __init__(self, directory: Path, logger):
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-            probe = directory / ".pidoc_monitor_write_test"
-            probe.write_bytes(b"")
-            probe.unlink()
-        except OSError as error:
-            raise StartupError(f"output_dir {str(directory)!r} cannot be written: "
-                               f"{error.strerror or error}") from error
+        if (problem := why_unwritable(directory, "directory")) is not None:
+            raise StartupError(f"output_dir {str(directory)!r} cannot be written: {problem}")
         self._directory, self._logger = directory, logger
         self.failures = 0
         self._queue: queue.Queue = queue.Queue()

@@ -26,7 +26,8 @@ from pidoc_ros.online.worker import Job, Outcome, TrainingWorker
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .messages import seconds, trajectory_msg
+from .flow import flush
+from .messages import sample_from, trajectory_msg
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
 
@@ -65,13 +66,14 @@ class PidocNode(Node):
         self.add_post_set_parameters_callback(self._apply)
         values = parameter_values(self, self.PARAMETERS)
         self._windower = Windower(values["window"], values["hop"])
+        self._sample_bound = values["sample_bound"]
         self._worker = TrainingWorker()
         self._last = None               # the latest Outcome reported: published, or failed
         self._published = 0
         self._published_at = -math.inf
         self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
         self._unacknowledged = 0
-        self._reported_drops = 0
+        self._reported_losses = (0, 0)
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.TRAINING_TASK)
@@ -93,20 +95,23 @@ class PidocNode(Node):
 
     def _apply(self, params) -> None:
         names = {p.name for p in params}
+        values = parameter_values(self, self.PARAMETERS)
         if names & {"window", "hop"}:
-            values = parameter_values(self, self.PARAMETERS)
             self._windower.resize(values["window"], values["hop"])
+        self._sample_bound = values["sample_bound"]
         self.get_logger().info(f"parameters set: {', '.join(sorted(names))} "
                                "(network and loss settings apply from the next window)")
 
     def _on_sample(self, msg: JointState) -> None:
-        window = self._windower.add(seconds(msg.header.stamp), msg.position, msg.velocity)
-        if window is None:
+        sample = sample_from(msg, self._sample_bound)
+        if isinstance(sample, str):
+            self._windower.drop(sample)
             return
-        values = parameter_values(self, self.PARAMETERS)
-        x_initial = window.x[0] if math.isnan(values["x0"]) else values["x0"]
-        self._worker.submit(Job(window, training_config(values), float(x_initial),
-                                values["warm_start"], time.monotonic()))
+        for window in self._windower.add(sample):
+            values = parameter_values(self, self.PARAMETERS)
+            x_initial = window.x[0] if math.isnan(values["x0"]) else values["x0"]
+            self._worker.submit(Job(window, training_config(values), float(x_initial),
+                                    values["warm_start"], time.monotonic()))
 
     def _on_cancel(self, _request, response):
         response.success = self._worker.cancel_current()
@@ -190,6 +195,7 @@ class PidocNode(Node):
             "windows_unacknowledged": self._unacknowledged,
             "windows_skipped": self._worker.skipped,
             "samples_accepted": windower.accepted,
+            "samples_missing": windower.timeline.missing,
             "samples_dropped": sum(dropped.values()),
             **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
             "buffer_restarts": windower.restarts,
@@ -217,19 +223,25 @@ class PidocNode(Node):
         return values
 
     def _level(self, values: dict) -> tuple[str, str]:
-        """ERROR while the last window failed; WARN once for samples dropped since the last
-        status; OK otherwise."""
-        last, dropped = self._last, values["samples_dropped"]
-        new_drops, self._reported_drops = dropped - self._reported_drops, dropped
+        """ERROR while the last window failed; WARN once for samples dropped, or missing from
+        the stream (a gap in the stamps), since the last status; OK otherwise."""
+        last = self._last
+        lost = (values["samples_dropped"], values["samples_missing"])
+        new = [now - then for now, then in zip(lost, self._reported_losses)]
+        self._reported_losses = lost
         if last is not None and last.error is not None and last.error != "cancelled":
             return "ERROR", f"window {last.job.window.index} failed: {last.error}"
-        if new_drops > 0:
-            return "WARN", f"{new_drops} samples dropped"
+        if any(new):
+            return "WARN", f"{new[0]} samples dropped, {new[1]} missing"
         return "OK", values["state"]
 
     def close(self) -> int:
-        """Stop and join the training thread before the node goes; the exit code."""
-        return EXIT_OK if self._worker.close() else EXIT_FAILED
+        """Stop and join the training thread before the node goes, and leave a last status
+        with the final counts; the exit code."""
+        code = EXIT_OK if self._worker.close() else EXIT_FAILED
+        self._status()
+        flush(self._diagnostics_pub)
+        return code
 
 
 def main(args=None) -> int:

@@ -20,7 +20,8 @@ import yaml
 from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -32,6 +33,13 @@ SPIN_PERIOD_S = 0.1
 
 class StartupError(Exception):
     """A node cannot start as configured (an unusable output directory, say); one line."""
+
+
+def executor(context=None):
+    """The executor every process of the graph spins: rclpy's EventsExecutor takes a sample
+    in a few microseconds where the wait-set executor needs hundreds, and a reader of a
+    KEEP_ALL stream paces its writer (`flow`), so every reader's speed is the graph's."""
+    return EventsExecutor(context=context)
 
 
 def steady_timer(node: Node, period_s: float, callback):
@@ -67,10 +75,10 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = node_class()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        spinner = executor()
+        spinner.add_node(node)
         while not stop.is_set():
-            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            spinner.spin_once(timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterException, StartupError) as error:

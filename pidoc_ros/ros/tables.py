@@ -34,7 +34,15 @@ SIM_PARAMETERS = [
             "before the next step, so that a closed-loop result does not depend on CPU load"),
     Setting("lockstep_timeout", 1.0, "wall seconds a lock-step waits for a command; past it "
             "the last command is held and counted as missed", lower=0.0, lower_open=True),
+    Setting("force_limit", 1e3, "forces and commands with |u| above this are refused and "
+            "counted (no physical drive of the circuit; LSODA fails on 1e300)", lower=0.0,
+            lower_open=True),
 ]
+
+# Samples beyond it are dropped as out_of_range by every node that reads them.
+SAMPLE_BOUND = Setting("sample_bound", 1e3, "samples with |x| or |x'| above this are dropped "
+                       "and counted (out_of_range): no state of the circuit, and one such "
+                       "value makes a whole window diverge", lower=0.0, lower_open=True)
 
 # the pidoc parameters that are settings of the core's PidocConfig, under the same names
 PIDOC_CONFIG_PARAMETERS = ("amplitude", "lam", "layers", "neurons", "max_iter", "reduction",
@@ -49,6 +57,7 @@ PIDOC_PARAMETERS = [
     Setting("warm_start", True, "start each window from the previous window's weights"),
     Setting("wait_for_readers", 0, "hold the trained windows until this many readers of "
             "pidoc/control have matched, so that each gets every window", lower=0),
+    SAMPLE_BOUND,
 ]
 
 MONITOR_PARAMETERS = [
@@ -56,6 +65,7 @@ MONITOR_PARAMETERS = [
     Setting("rmse_error", 1.0, "rmse_x / Lam above which a comparison is ERROR", lower=0.0),
     Setting("output_dir", "", "write window_NNNN.json and .png here; empty = nothing written",
             read_only=True),
+    SAMPLE_BOUND,
 ]
 
 CONTROLLER_PARAMETERS = [
@@ -74,4 +84,5 @@ CONTROLLER_PARAMETERS = [
     Setting("wait_for_readers", 1, "hold the commands, in order, until this many readers of "
             "vdp/command have matched (the simulator, and any recorder that needs every "
             "command)", lower=1),
+    SAMPLE_BOUND,
 ]

@@ -1,0 +1,29 @@
+"""Flow control on the graph's reliable streams: nothing overwritten unseen.
+
+Samples and commands are KEEP_ALL on both sides (`graph`): a reader's history keeps every
+message until its node takes it, and when it is full the reader stops acknowledging, so the
+writer's history fills and `publish` blocks (Fast DDS's max_blocking_time, 100 ms) and then
+fails. That failure is back-pressure, not loss: the writer keeps the message and tries again
+later, and counts how often it was held back.
+"""
+from __future__ import annotations
+
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
+
+FINAL_ACK_S = 2.0           # how long a stopping node waits for its last status to be taken
+
+
+def try_publish(publisher, msg) -> bool:
+    """Publish; False when a reader's full queue held the message back (try again later)."""
+    try:
+        publisher.publish(msg)
+    except RCLError:
+        return False
+    return True
+
+
+def flush(publisher) -> bool:
+    """Wait until every reader has the messages published so far: a node's last status must
+    reach the command that stopped it before the node goes."""
+    return publisher.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
