@@ -41,7 +41,9 @@ from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 PLANT_HISTORY = 200_000          # samples of vdp/charge kept for comparison
 PLANT_WAIT_S = 5.0               # longest a window waits for the plant's samples over it
 PLANT_WAIT_CHECK_S = 0.5
-UNPAIRED_LIMIT = 10              # trajectories kept waiting for their other half
+UNPAIRED_LIMIT = 10              # trajectories kept waiting for their other half, or for
+                                 # the plant's samples; past it the oldest goes (or is reported)
+REPORTS_QUEUED_LIMIT = 20        # reports waiting for the writer thread; past it, not written
 STATUS_PERIOD_S = 1.0
 
 
@@ -176,7 +178,8 @@ class PidocMonitor(Node):
         now = time.monotonic()
         while self._awaiting_plant:
             pair, since = self._awaiting_plant[0]
-            if latest < pair[1][-1] - 1e-9 and now - since <= PLANT_WAIT_S:
+            if latest < pair[1][-1] - 1e-9 and now - since <= PLANT_WAIT_S and \
+                    len(self._awaiting_plant) <= UNPAIRED_LIMIT:
                 break
             self._awaiting_plant.pop(0)
             self._report(*pair)
@@ -260,13 +263,18 @@ class _ReportWriter:
             raise StartupError(f"output_dir {str(directory)!r} cannot be written: {problem}")
         self._directory, self._logger = directory, logger
         self.failures = 0
-        self._queue: queue.Queue = queue.Queue()
+        self._queue: queue.Queue = queue.Queue(REPORTS_QUEUED_LIMIT)
         self._thread = threading.Thread(target=self._run, name="pidoc-monitor-writer",
                                         daemon=True)
         self._thread.start()
 
     def submit(self, number: int, report: dict, arrays) -> None:
-        self._queue.put((number, report, arrays))
+        try:
+            self._queue.put_nowait((number, report, arrays))
+        except queue.Full:
+            self.failures += 1
+            self._logger.error(f"window {number}: report not written: {REPORTS_QUEUED_LIMIT} "
+                               "reports are already waiting for the writer")
 
     def close(self, timeout: float = 30.0) -> bool:
         """Finish what is queued; True if all of it was written in time."""

@@ -35,6 +35,7 @@ COLLECT_PERIOD_S = 0.05
 STATUS_PERIOD_S = 1.0
 PROGRESS_LOG_PERIOD_S = 5.0
 ACK_WAIT_S = 10.0               # longest a trained window waits for readers to take the last
+WAITING_LIMIT = 5               # trained windows kept for slow readers; past it the oldest goes
 NO_WAIT = Duration(seconds=0)
 
 
@@ -72,6 +73,7 @@ class PidocNode(Node):
         self._published = 0
         self._published_at = -math.inf
         self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
+        self._unsent_dropped = 0
         self._unacknowledged = 0
         self._reported_losses = (0, 0)
 
@@ -126,7 +128,7 @@ class PidocNode(Node):
         while not self._worker.outcomes.empty():
             outcome = self._worker.outcomes.get_nowait()
             if outcome.error is None:
-                self._unsent.append(outcome)
+                self._wait_to_publish(outcome)
                 continue
             self._last = outcome
             log = self.get_logger().warning if outcome.error == "cancelled" else \
@@ -136,6 +138,15 @@ class PidocNode(Node):
         if self._unsent and self._readers_have_the_last():
             self._publish(self._unsent.popleft())
             self._status()
+
+    def _wait_to_publish(self, outcome: Outcome) -> None:
+        self._unsent.append(outcome)
+        if len(self._unsent) > WAITING_LIMIT:
+            dropped = self._unsent.popleft()
+            self._unsent_dropped += 1
+            self.get_logger().warning(f"{_span(dropped)}: dropped unpublished, {WAITING_LIMIT} "
+                                      "newer windows are waiting for a reader that does not "
+                                      "take them")
 
     def _readers_have_the_last(self) -> bool:
         """True once the readers asked for (`wait_for_readers`) of pidoc/control have matched
@@ -192,6 +203,7 @@ class PidocNode(Node):
             "windows_filled": windower.windows,
             "windows_published": self._published,
             "windows_waiting": len(self._unsent),
+            "windows_dropped_unpublished": self._unsent_dropped,
             "windows_unacknowledged": self._unacknowledged,
             "windows_skipped": self._worker.skipped,
             "samples_accepted": windower.accepted,
