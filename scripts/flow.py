@@ -57,7 +57,7 @@ def main() -> int:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from pidoc_ros.ros import graph
-    from pidoc_ros.ros.runner import executor
+    from pidoc_ros.ros.runner import executor, retire
 
     rclpy.init(domain_id=args.domain_id)
     node = rclpy.create_node("flow_probe", start_parameter_services=False)
@@ -92,8 +92,7 @@ def main() -> int:
     while not _drained(last) and time.monotonic() < drained_by:
         spin()
     stop_all(kids[:2], while_waiting=spin)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    retire(spinner, node)
 
     sim, pidoc, monitor = (last.get(key, {}) for key in ("sim", "pidoc", "monitor"))
     (t0, n0), (t1, n1) = (rates[0], rates[-1]) if len(rates) > 1 else ((0, 0), (1, 0))

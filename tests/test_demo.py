@@ -5,16 +5,21 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_demo_runs_the_three_nodes_and_reports(tmp_path):
+# 0: as fast as the readers take the samples; both windows are trained and published close
+# together, and the monitor must still measure each
+@pytest.mark.parametrize("real_time_factor", ["20", "0"])
+def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
     domain = str((int(os.environ["ROS_DOMAIN_ID"]) + 1) % 100)
     done = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "demo.py"), "--windows", "2", "--layers", "1",
          "--neurons", "8", "--window", "500", "--hop", "500", "--max-iter", "60",
-         "--real-time-factor", "20", "--output-dir", str(tmp_path), "--domain-id", domain,
-         "--timeout", "90"],
+         "--real-time-factor", real_time_factor, "--output-dir", str(tmp_path),
+         "--domain-id", domain, "--timeout", "90"],
         capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "| window start (s) |" in done.stdout
@@ -22,7 +27,8 @@ def test_demo_runs_the_three_nodes_and_reports(tmp_path):
     assert summary["outcome"] == "done"
     assert summary["exit_codes"] == {"pidoc_monitor": 0, "pidoc": 0, "vdp_sim": 0}
     assert len(summary["windows"]) == 2
-    assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == 1000
+    assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == \
+        summary["monitor_status"]["samples_received"] == 1000
     for window in summary["windows"]:
         assert window["iterations"] <= 60 and window["control_rmse_x"] >= 0
     assert (tmp_path / "window_0000.png").exists() and (tmp_path / "window_0001.json").exists()

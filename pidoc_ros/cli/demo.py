@@ -26,6 +26,8 @@ from .processes import Child, graph_environment, node_child, start, status_value
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+TURN_S = 0.2
+HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
 PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
 
 
@@ -164,42 +166,53 @@ class Follower:
         self.seen.monitor = values
 
 
-def follow(args: argparse.Namespace, kids: list[Child], domain: int,
-           stop: Callable[[], bool]) -> tuple[Observed, str]:
+def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Callable[[], bool],
+           follower: Follower | None = None,
+           each_turn: Callable[[], None] = lambda: None) -> tuple[Observed, str]:
     """Listen on /diagnostics until the windows are done, a node dies, the time is up or the
-    user stops, then stop the nodes while still listening, for their final counts; what was
-    seen and how it ended. Imports rclpy only now: the children were forked while this
-    process had no threads (a forked child of a threaded process may deadlock before exec)."""
+    user stops (`each_turn` runs between turns), then stop the nodes while still listening,
+    for their final counts; what was seen and how it ended. Imports rclpy only now: the
+    children were forked while this process had no threads (a forked child of a threaded
+    process may deadlock before exec)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
     from pidoc_ros.ros import graph
-    from pidoc_ros.ros.runner import executor
+    from pidoc_ros.ros.runner import executor, retire
 
-    follower = Follower()
+    follower = follower or Follower()
     rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("pidoc_demo", start_parameter_services=False)
     node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, follower.on_diagnostics,
                              graph.DIAGNOSTICS_QOS)
     spinner = executor()
     spinner.add_node(node)
+
+    def turn() -> None:
+        spinner.spin_once(timeout_sec=TURN_S)
+        each_turn()
+        for child in kids:
+            child.sample_memory()
     try:
-        outcome = _wait_for_windows(args, kids, spinner, follower, stop)
+        outcome = _wait_for_windows(args, kids, turn, follower, stop)
+        if outcome == "done":
+            # A short run can end before discovery has matched this process with the sim
+            # (seconds, on a loaded machine); its last status would then reach nobody.
+            deadline = time.monotonic() + HEARD_FROM_WAIT_S
+            while not follower.seen.sim and time.monotonic() < deadline and not stop():
+                turn()
     finally:
         stop_all(kids, while_waiting=lambda: spinner.spin_once(timeout_sec=0.05))
-        node.destroy_node()
-        rclpy.try_shutdown()
+        retire(spinner, node)
     return follower.seen, outcome
 
 
-def _wait_for_windows(args, kids: list[Child], executor, follower: Follower, stop) -> str:
+def _wait_for_windows(args, kids: list[Child], turn, follower: Follower, stop) -> str:
     deadline = time.monotonic() + args.timeout
     while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.2)
-        for child in kids:
-            child.sample_memory()
+        turn()
         dead = [c for c in kids if c.process.poll() is not None]
         if stop():
             return "interrupted"
@@ -257,20 +270,29 @@ def _count(status: dict, key: str, node: str) -> str:
     return f"{value:.0f}" if value is not None else f"? ({node}'s last status did not arrive)"
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def begin(parser: argparse.ArgumentParser, args: argparse.Namespace,
+          flags: list) -> tuple[Path, int, list[int]]:
+    """What a command that runs the demo's graph does first: check its flags, make the
+    output directory, pick the domain, and note SIGINT and SIGTERM rather than die of them
+    (the nodes are then stopped in order); (output directory, domain, signals noted)."""
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1 (got {args.episodes})")
-    check_setting_flags(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS)
+    check_setting_flags(parser, args, flags)
     out = args.output_dir
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
     stopping: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda number, _frame: stopping.append(number))
+    return out, domain, stopping
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1 (got {args.episodes})")
+    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS)
     if args.closed_loop:
         from .closed_loop import run_closed_loop
 

@@ -135,10 +135,11 @@ class Recorder:
 
         from pidoc_ros.ros import graph
         from pidoc_ros.ros.messages import nanoseconds
-        from pidoc_ros.ros.runner import executor
+        from pidoc_ros.ros.runner import executor, retire
 
         self._spec, self._run, self._stop, self._on_episode = spec, run, stop, on_episode
         self._rclpy, self._trigger, self._nanoseconds = rclpy, Trigger, nanoseconds
+        self._retire = retire
         self._sim = graph.status_name(tables.SIM_NODE, graph.PLANT_TASK)
         self._controller = graph.status_name(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
         self._pidoc = graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK)
@@ -176,8 +177,7 @@ class Recorder:
                 self._run.episodes.append(episode)
                 self._on_episode(episode)
         finally:
-            self._node.destroy_node()
-            self._rclpy.try_shutdown()
+            self._retire(self._executor, self._node)
 
     def _values(self, status_name: str) -> dict:
         return self._statuses.get(status_name, (0, {}))[1]

@@ -42,6 +42,16 @@ def executor(context=None):
     return EventsExecutor(context=context)
 
 
+def retire(spinner, node: Node | None) -> None:
+    """The executor, then the node, then the context, in that order and before the
+    interpreter's own teardown: an EventsExecutor left to it can hang the exit."""
+    if spinner is not None:
+        spinner.shutdown()
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
 def steady_timer(node: Node, period_s: float, callback):
     """A timer on the wall clock, which keeps running whatever use_sim_time says, so that
     periodic work (status, progress) is not multiplied by a fast simulation."""
@@ -70,7 +80,7 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    node = None
+    node = spinner = None
     code = EXIT_OK
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -91,8 +101,7 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             code = max(code, node.close())
-            node.destroy_node()
-        rclpy.try_shutdown()
+        retire(spinner, node)
     return code
 
 
