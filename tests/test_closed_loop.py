@@ -106,14 +106,18 @@ def test_a_reset_starts_a_new_episode_at_time_zero_from_the_initial_state(listen
         stop_cleanly({"vdp_sim": sim})
 
 
-def test_a_command_waits_for_the_simulators_input_to_match_and_is_then_delivered():
-    """Discovery may tell the controller about a sample's publisher before it tells it
-    about the command's subscriber: that first command is held, not lost."""
+def test_the_controller_takes_samples_only_once_its_commands_have_a_reader():
+    """Discovery may match a sample's publisher before the command's subscriber: had the
+    controller answered then, that command would be lost (and a lock-step simulator wait)."""
     listener = Listener("test_late_command")
     controller = start_node("vdp_controller")
     try:
         listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         publisher = listener.node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
+        listener.wait_for(lambda m: statuses(m, "vdp_controller: control"), 20,
+                          "the controller to be up")
+        assert publisher.get_subscription_count() == 0
+        listener.subscribe(JointState, "/vdp/command", COMMAND_QOS)
         deadline = time.monotonic() + 20
         while publisher.get_subscription_count() < 1:
             assert time.monotonic() < deadline, "the controller did not subscribe"
@@ -121,17 +125,15 @@ def test_a_command_waits_for_the_simulators_input_to_match_and_is_then_delivered
         sample = JointState(name=["vdp"], position=[1.0], velocity=[0.0])
         sample.header.stamp.nanosec = 10_000_000
         publisher.publish(sample)
-        listener.wait_for(lambda m: any(s["commands_held"] == "1" for s in
-                                        statuses(m, "vdp_controller: control")),
-                          10, "the command to be held")
-        listener.subscribe(JointState, "/vdp/command", COMMAND_QOS)
         command = listener.wait_for(lambda m: m["/vdp/command"], 20,
-                                    "the held command")["/vdp/command"][0]
+                                    "the command")["/vdp/command"][0]
         assert seconds(command.header.stamp) == 0.01
         expected, _ = control("feedback_linearization", desired_reference(0.01, AMPLITUDE),
                               1.0, 0.0, Gains())
         assert command.effort[0] == pytest.approx(expected, rel=1e-12)
         assert command.position[0] == pytest.approx(AMPLITUDE * math.sin(0.01), rel=1e-12)
     finally:
-        stop_cleanly({"vdp_controller": controller})
-        listener.close()
+        try:
+            stop_cleanly({"vdp_controller": controller})
+        finally:
+            listener.close()

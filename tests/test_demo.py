@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # together, and the monitor must still measure each
 @pytest.mark.parametrize("real_time_factor", ["20", "0"])
 def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
-    domain = str((int(os.environ["ROS_DOMAIN_ID"]) + 1) % 100)
+    domain = str(int(os.environ["ROS_DOMAIN_ID"]) + 1)
     done = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "demo.py"), "--windows", "2", "--layers", "1",
          "--neurons", "8", "--window", "500", "--hop", "500", "--max-iter", "60",

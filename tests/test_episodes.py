@@ -16,7 +16,7 @@ AMPLITUDE = 2.0
 
 
 def _domain(offset: int) -> str:
-    return str((int(os.environ["ROS_DOMAIN_ID"]) + offset) % 100)
+    return str(int(os.environ["ROS_DOMAIN_ID"]) + offset)
 
 
 def _run(command: list[str]) -> subprocess.CompletedProcess:

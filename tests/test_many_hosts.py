@@ -22,7 +22,7 @@ RECOVERY_BOUND_S = 10.0
 
 
 def _run(module: str, out: Path, domain_offset: int) -> subprocess.CompletedProcess:
-    domain = str((int(os.environ["ROS_DOMAIN_ID"]) + domain_offset) % 100)
+    domain = str(int(os.environ["ROS_DOMAIN_ID"]) + domain_offset)
     return subprocess.run([sys.executable, "-m", module, *SMALL, "--output-dir", str(out),
                            "--domain-id", domain], capture_output=True, text=True, timeout=180)
 

@@ -61,18 +61,30 @@ class VdpController(Node):
         self._command_pub = self.create_publisher(JointState, graph.COMMAND, graph.COMMAND_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                                       graph.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
         reference_topic = self.get_parameter("reference_topic").value
         self.create_subscription(JointTrajectory, reference_topic, self._on_trajectory,
                                  graph.RESULT_READER_QOS)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._retry = steady_timer(self, HELD_CHECK_S, self._send_held)
         self._retry.cancel()                                 # runs only while some are held
+        self._joining = steady_timer(self, HELD_CHECK_S, self._join)
         self.get_logger().info(
             f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
             f"{self.resolve_topic_name(graph.COMMAND)}, reference {self._reference}"
             + (f" ({self.resolve_topic_name(reference_topic)})"
                if self._reference == "trajectory" else f" ({self._amplitude:g} sin t)"))
+
+    def _join(self) -> None:
+        """Take samples only once the readers of the commands have matched: a simulator that
+        waits for its subscribers (`wait_for_subscribers`) then never steps before this node
+        can answer, which discovery of the command readers could otherwise delay past a
+        lock-step simulator's `lockstep_timeout`."""
+        if self._readers_matched():
+            self.destroy_timer(self._joining)
+            self.create_subscription(JointState, graph.CHARGE, self._on_sample,
+                                     graph.SAMPLE_QOS)
+            self.get_logger().info(f"{self._command_pub.get_subscription_count()} readers of "
+                                   f"{self._command_pub.topic_name} matched; answering samples")
 
     def _read_parameters(self) -> None:
         values = parameter_values(self, self.PARAMETERS)
@@ -118,12 +130,9 @@ class VdpController(Node):
                           effort=[u])
 
     def _send(self, command: JointState) -> None:
-        """Publish, or hold the command (in order, with those before it) until the readers
-        asked for (`wait_for_readers`: the simulator, and a recorder that needs every command)
-        have matched: the first sample can arrive before discovery has told this node's
-        publisher about their subscriptions, and a command sent then would be lost to them (a
-        lock-step simulator would wait `lockstep_timeout` for it). A reader whose queue is full
-        holds commands back the same way (`flow`)."""
+        """Publish, or hold the command (in order, with those before it) while fewer readers
+        than `wait_for_readers` are matched (one left and is coming back), or while a reader's
+        full queue holds it back (`flow`): a command sent to nobody would be lost to them."""
         if not self._held and self._readers_matched() and \
                 try_publish(self._command_pub, command):
             return

@@ -29,12 +29,12 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.files import to_json, why_unwritable, write_whole
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
-from pidoc_ros.online.samples import Timeline, joint_values
+from pidoc_ros.online.samples import Sample, Timeline, joint_values, stamp_problem
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
 from .flow import flush
-from .messages import NANO, nanoseconds, sample_from, seconds, trajectory_arrays
+from .messages import NANO, sample_from, seconds, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
@@ -75,6 +75,7 @@ class PidocMonitor(Node):
         self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
         self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
         self._latest_command = -math.inf
+        self._command_timeline = Timeline()
         # (start, t, values) in the order they came, until paired with their other half
         self._unpaired = {"control": [], "desired": []}
         # pairs whose plant samples are still on their way: ((start, t, control, desired), since)
@@ -118,18 +119,23 @@ class PidocMonitor(Node):
             self._report_ready()
 
     def _on_command(self, msg: JointState) -> None:
-        """A controller's answer to one sample: the reference it followed, when it had one."""
-        t = seconds(msg.header.stamp)
-        if t <= self._latest_command:                     # a new episode
-            self._references.clear()
-        self._latest_command = t
+        """A controller's answer to one sample: the reference it followed, when it had one.
+        Commands follow the samples' time base, so a stray stamp does not end an episode."""
+        stamp = msg.header.stamp
         values = joint_values(msg.name, (msg.position,), graph.JOINT)
-        if not isinstance(values, str) and math.isfinite(values[0]):
-            self._references[nanoseconds(msg.header.stamp)] = values[0]
-            if len(self._references) > PLANT_HISTORY:
-                for stamp in sorted(self._references)[:PLANT_HISTORY // 10]:
-                    del self._references[stamp]
-        if self._awaiting_plant:
+        if stamp_problem(stamp.sec, stamp.nanosec) or isinstance(values, str):
+            return
+        restarted, commands = self._command_timeline.admit(
+            Sample(seconds(stamp), values[0], math.nan, math.nan))
+        if restarted:                                     # a new episode
+            self._references.clear()
+        for command in commands:
+            self._latest_command = command.t
+            if math.isfinite(command.x):
+                self._references[int(round(command.t * NANO))] = command.x
+        while len(self._references) > PLANT_HISTORY:      # oldest first: insertion order
+            del self._references[next(iter(self._references))]
+        if self._awaiting_plant and commands:
             self._report_ready()
 
     def _on_desired(self, msg: JointTrajectory) -> None:

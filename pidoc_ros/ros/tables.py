@@ -81,8 +81,8 @@ CONTROLLER_PARAMETERS = [
     Setting("u_max", Gains.u_max, "saturation |u| <= u_max; 0 = none", lower=0.0),
     Setting("reference_topic", "pidoc/control", "the JointTrajectory followed when "
             "reference = trajectory", read_only=True),
-    Setting("wait_for_readers", 1, "hold the commands, in order, until this many readers of "
-            "vdp/command have matched (the simulator, and any recorder that needs every "
-            "command)", lower=1),
+    Setting("wait_for_readers", 1, "take samples only once this many readers of vdp/command "
+            "have matched (the simulator, and any recorder that needs every command), and "
+            "hold the commands, in order, while fewer are", lower=1),
     SAMPLE_BOUND,
 ]
