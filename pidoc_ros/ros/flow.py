@@ -12,6 +12,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 
 FINAL_ACK_S = 2.0           # how long a stopping node waits for its last status to be taken
+STREAM_ACK_S = 4.0          # ... and for its readers to take the samples or commands it sent
 
 
 def try_publish(publisher, msg) -> bool:
@@ -23,7 +24,8 @@ def try_publish(publisher, msg) -> bool:
     return True
 
 
-def flush(publisher) -> bool:
-    """Wait until every reader has the messages published so far: a node's last status must
-    reach the command that stopped it before the node goes."""
-    return publisher.wait_for_all_acked(Duration(seconds=FINAL_ACK_S))
+def flush(publisher, timeout_s: float = FINAL_ACK_S) -> bool:
+    """Wait until every reader has the messages published so far: what a writer still holds
+    for a reader is lost with it, so a stopping node hands on its last samples, commands and
+    status before it goes."""
+    return publisher.wait_for_all_acked(Duration(seconds=timeout_s))
