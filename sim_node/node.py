@@ -30,7 +30,7 @@ from pidoc_ros.core.plant import add_relative_noise
 from pidoc_ros.online.samples import force_problem
 from pidoc_ros.ros import graph, tables
 from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
-from pidoc_ros.ros.flow import STREAM_ACK_S, flush, try_publish
+from pidoc_ros.ros.flow import flush, try_publish
 from pidoc_ros.ros.messages import command_from, nanoseconds, to_time
 from pidoc_ros.ros.parameters import declare_parameters, parameter_values
 from pidoc_ros.ros.runner import EXIT_OK, run_node, steady_timer
@@ -338,9 +338,8 @@ class VdpSim(Node):
     def close(self) -> int:
         """Every sample and the last status taken by their readers before the node goes (a
         demo reports the final count from that status)."""
-        flush(self._charge_pub, STREAM_ACK_S)
         self._status()
-        flush(self._diagnostics_pub)
+        flush(self._charge_pub, self._diagnostics_pub)
         return EXIT_OK
 
 

@@ -30,7 +30,7 @@ from pidoc_ros.core.control import (
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
-from .flow import STREAM_ACK_S, flush, try_publish
+from .flow import flush, try_publish
 from .messages import sample_from, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
@@ -179,12 +179,11 @@ class VdpController(Node):
 
     def close(self) -> int:
         """The commands sent, and the last status, taken by their readers before it goes."""
-        flush(self._command_pub, STREAM_ACK_S)
         if self._held:
             self.get_logger().warning(f"stopping with {len(self._held)} commands unsent (no "
                                       "reader matched, or a full one)")
         self._status()
-        flush(self._diagnostics_pub)
+        flush(self._command_pub, self._diagnostics_pub)
         return EXIT_OK
 
 

@@ -8,11 +8,12 @@ later, and counts how often it was held back.
 """
 from __future__ import annotations
 
+import time
+
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 
-FINAL_ACK_S = 2.0           # how long a stopping node waits for its last status to be taken
-STREAM_ACK_S = 4.0          # ... and for its readers to take the samples or commands it sent
+FINAL_ACK_S = 3.0           # how long a stopping node waits for its readers to take the last
 
 
 def try_publish(publisher, msg) -> bool:
@@ -24,8 +25,11 @@ def try_publish(publisher, msg) -> bool:
     return True
 
 
-def flush(publisher, timeout_s: float = FINAL_ACK_S) -> bool:
-    """Wait until every reader has the messages published so far: what a writer still holds
-    for a reader is lost with it, so a stopping node hands on its last samples, commands and
-    status before it goes."""
-    return publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+def flush(*publishers, timeout_s: float = FINAL_ACK_S) -> bool:
+    """Wait, up to `timeout_s` in all, until every reader has what these publishers sent: what
+    a writer still holds for a reader is lost with it, so a stopping node hands on its last
+    samples, commands and status before it goes. An acknowledgement can take up to a
+    writer's heartbeat period (3 s in Fast DDS) even from a reader that keeps up."""
+    deadline = time.monotonic() + timeout_s
+    return all([publisher.wait_for_all_acked(
+        Duration(seconds=max(0.0, deadline - time.monotonic()))) for publisher in publishers])
