@@ -6,6 +6,7 @@ A block is claimed with a lock that lasts as long as this process, so that test 
 side on one machine never share a domain. Set here, at import, before anything imports
 rclpy: child processes inherit it.
 """
+import atexit
 import fcntl
 import os
 import tempfile
@@ -34,6 +35,7 @@ def _claim_domain_block():
 
 
 _DOMAIN, _DOMAIN_LOCK = _claim_domain_block()
+atexit.register(_DOMAIN_LOCK.close)
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
