@@ -25,6 +25,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from .flow import load_profiles
 from .parameters import parameters_help
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_START = 0, 1, 2
@@ -83,6 +84,7 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     node = spinner = None
     code = EXIT_OK
     try:
+        load_profiles()
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = node_class()
         spinner = executor()
