@@ -87,7 +87,7 @@ def graph_environment(domain: int) -> dict:
     return {**os.environ, "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
 
 
-def _parent_death_signal() -> None:
+def tie_to_parent() -> None:
     """In the child before exec: a new session, and SIGTERM when the parent dies."""
     os.setsid()
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -98,7 +98,7 @@ def start(child: Child, env: dict) -> None:
     with open(child.log_path, "w") as log:
         child.process = subprocess.Popen(child.command, env=env, stdin=subprocess.DEVNULL,
                                          stdout=log, stderr=subprocess.STDOUT,
-                                         preexec_fn=_parent_death_signal)
+                                         preexec_fn=tie_to_parent)
 
 
 def stop_all(kids: list[Child], while_waiting: Callable[[], None] | None = None) -> None:
