@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from pidoc_ros.cli.processes import MODULES as NODES
-from pidoc_ros.cli.processes import ros_args
+from pidoc_ros.cli.processes import STOP_GRACE_S, ros_args, tie_to_parent
 
 
 def start_node(name: str, namespace: str | None = None, **params) -> subprocess.Popen:
@@ -23,7 +23,8 @@ def start_node(name: str, namespace: str | None = None, **params) -> subprocess.
     remap = ["-r", f"__ns:={namespace}"] if namespace else []
     return subprocess.Popen([sys.executable, "-m", NODES[name], *ros_args(**params), *remap],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            preexec_fn=tie_to_parent,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
 def stop(process: subprocess.Popen, sig=signal.SIGINT, timeout: float = 5.0):
@@ -101,3 +102,47 @@ def status_values(status) -> dict[str, str]:
 def statuses(messages, name: str) -> list[dict[str, str]]:
     return [status_values(s) for array in messages["/diagnostics"] for s in array.status
             if s.name == name]
+
+
+def assert_alive(processes: dict[str, subprocess.Popen]) -> None:
+    for name, process in processes.items():
+        assert process.poll() is None, f"{name} died:\n{process.stdout.read()}"
+
+
+def count(status: dict[str, str], key: str) -> int:
+    """An integer count of a status; 0 for a key not there yet (dropped_<reason> appears with
+    its first drop)."""
+    return int(status.get(key, 0))
+
+
+def latest_status(messages, name: str) -> dict[str, str]:
+    """The latest status named `name` ({} before the first): the counts a case starts from."""
+    found = statuses(messages, name)
+    return found[-1] if found else {}
+
+
+def reply(future, timeout: float = 10.0, what: str = "the reply"):
+    """A service or parameter call's result; the Listener's thread spins it to completion."""
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+    return future.result()
+
+
+def stop_cleanly_together(processes: dict[str, subprocess.Popen]) -> None:
+    """As stop_cleanly, with every process signalled before any is waited for: each node's
+    last flush may wait its whole limit for acknowledgements (from readers that are stopping
+    too), so one after the other would add those up. Each gets the whole grace pidoc-demo
+    gives (SIGINT, then SIGTERM) before it counts as hung. Signalled once: a second SIGINT
+    that comes while a node's interpreter exits can end it with -2."""
+    for process in processes.values():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    # signal 0 sends nothing: stop() only waits, and kills a process that hangs
+    outputs = {name: stop(process, sig=0, timeout=sum(STOP_GRACE_S))
+               for name, process in processes.items()}
+    for name, (code, output) in outputs.items():
+        assert code == 0, f"{name} exited with {code}:\n{output}"
+        assert "Traceback" not in output, output

@@ -57,6 +57,15 @@ def flat_yaml(tmp_path):
     return path
 
 
+@pytest.fixture
+def nested_yaml(tmp_path):
+    """A map where a number belongs: ROS reads it as the parameter force_limit.a."""
+    path = tmp_path / "nested.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    window: 3000\n"
+                    "vdp_sim:\n  ros__parameters:\n    force_limit: {a: 1}\n")
+    return path
+
+
 @pytest.mark.parametrize("args, expected", [
     (["-p", "mu:=-1.0"], "vdp_sim: refused parameters:"),
     (["-p", "dt:=0.0"], "dt: must be a finite number > 0 (got 0.0)"),
@@ -68,9 +77,13 @@ def flat_yaml(tmp_path):
     (["--params-file", "{flat_yaml}"], "must map node names to"),
     (["--params-file", "/no/such/file.yaml"], "cannot read params file /no/such/file.yaml"),
     (["--no-such-ros-flag"], "unknown ROS arguments"),
+    (["-p", "forcelimit:=0.0"], "no parameter 'forcelimit' (did you mean 'force_limit'?)"),
+    (["--params-file", "{nested_yaml}"], "no parameter 'force_limit.a'"),
 ])
-def test_a_start_up_failure_is_one_line_and_exit_code_2(args, expected, bad_yaml, flat_yaml):
-    args = [arg.format(bad_yaml=bad_yaml, flat_yaml=flat_yaml) for arg in args]
+def test_a_start_up_failure_is_one_line_and_exit_code_2(args, expected, bad_yaml, flat_yaml,
+                                                          nested_yaml):
+    args = [arg.format(bad_yaml=bad_yaml, flat_yaml=flat_yaml, nested_yaml=nested_yaml)
+            for arg in args]
     line = one_line_refusal(run("vdp_sim", "--ros-args", *args))
     assert expected in line
     assert line.startswith("vdp_sim: ")

@@ -46,6 +46,8 @@ def test_velocities_may_be_absent():
     ({"positions": (math.inf,)}, "not_finite"),
     ({"velocities": (-math.inf,)}, "not_finite"),
     ({"velocities": (math.nan,)}, "not_finite"),
+    ({"efforts": (math.inf,)}, "not_finite"),
+    ({"efforts": (math.nan,)}, "not_finite"),
     ({"positions": (1e39,)}, "out_of_range"),
     ({"velocities": (-1e308,)}, "out_of_range"),
     ({"sec": -1}, "bad_stamp"),

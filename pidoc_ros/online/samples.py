@@ -55,9 +55,10 @@ def read_sample(sec: int, nanosec: int, names, positions, velocities, efforts, *
     if isinstance(values, str):
         return values
     x, x_dot, effort = values
-    if math.isnan(x):
-        return "malformed" if not len(positions) else "not_finite"
-    if not math.isfinite(x) or math.isinf(x_dot) or (math.isnan(x_dot) and len(velocities)):
+    if not len(positions):
+        return "malformed"
+    if not all(math.isfinite(value) for value, array in zip(values, (positions, velocities,
+                                                                    efforts)) if len(array)):
         return "not_finite"
     if abs(x) > bound or abs(x_dot) > bound:
         return "out_of_range"

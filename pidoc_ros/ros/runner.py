@@ -9,6 +9,7 @@ invalidate the context under a publishing callback).
 """
 from __future__ import annotations
 
+import difflib
 import re
 import signal
 import sys
@@ -29,6 +30,7 @@ from .flow import load_profiles
 from .parameters import parameters_help
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_START = 0, 1, 2
+ROS_PARAMETERS = {"use_sim_time", "start_type_description_service"}   # every node has them
 SPIN_PERIOD_S = 0.1
 
 
@@ -74,7 +76,7 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
         print(usage(node_class, _program(args, node_class)))
         return EXIT_OK
     name = node_class.NAME
-    problem = ros_arguments_problem(args[1:])
+    problem = ros_arguments_problem(args[1:], name, {s.name for s in node_class.PARAMETERS})
     if problem is not None:
         return _refuse(name, problem)
 
@@ -104,6 +106,8 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
         if node is not None:
             code = max(code, node.close())
         retire(spinner, node)
+        for sig in (signal.SIGINT, signal.SIGTERM):     # the interpreter's teardown would
+            signal.signal(sig, signal.SIG_IGN)          # die of a second one, with -2
     return code
 
 
@@ -115,9 +119,10 @@ def usage(node_class: type[Node], prog: str) -> str:
             f"{parameters_help(node_class.PARAMETERS)}")
 
 
-def ros_arguments_problem(args: list[str]) -> str | None:
+def ros_arguments_problem(args: list[str], node: str, known: set[str]) -> str | None:
     """What is wrong with the `-p` rules and params files among `args`, in one line, before
-    rcl sees them (rcl says it in a multi-line error with source locations)."""
+    rcl sees them (rcl says it in a multi-line error with source locations). A name the node
+    does not declare is refused too: ROS would ignore it without a word (`-p forcelimit:=0`)."""
     inside = False
     for index, arg in enumerate(args):
         if arg == "--ros-args":
@@ -128,13 +133,23 @@ def ros_arguments_problem(args: list[str]) -> str | None:
             if index + 1 >= len(args):
                 return f"{arg} needs a value"
             value = args[index + 1]
-            problem = _rule_problem(value) if arg != "--params-file" else _file_problem(value)
+            problem = _rule_problem(value, known) if arg != "--params-file" else \
+                _file_problem(value, node, known)
             if problem is not None:
                 return problem
     return None
 
 
-def _rule_problem(rule: str) -> str | None:
+def _unknown(names, known: set[str]) -> str | None:
+    for name in names:
+        if name not in known | ROS_PARAMETERS and not name.startswith("qos_overrides."):
+            close = difflib.get_close_matches(name, sorted(known), n=1)
+            return f"no parameter {name!r}" + (f" (did you mean {close[0]!r}?)" if close
+                                                else " (--help lists them)")
+    return None
+
+
+def _rule_problem(rule: str, known: set[str]) -> str | None:
     name, separator, value = rule.partition(":=")
     if not separator or not name:
         return f"malformed parameter rule -p {rule!r}: expected NAME:=VALUE"
@@ -142,10 +157,10 @@ def _rule_problem(rule: str) -> str | None:
         yaml.safe_load(value)
     except yaml.YAMLError as error:
         return f"malformed value in -p {rule!r}: {_yaml_reason(error)}"
-    return None
+    return _unknown([name.rpartition(":")[2]], known)
 
 
-def _file_problem(path: str) -> str | None:
+def _file_problem(path: str, node: str, known: set[str]) -> str | None:
     try:
         content = yaml.safe_load(Path(path).read_text())
     except OSError as error:
@@ -157,7 +172,21 @@ def _file_problem(path: str) -> str | None:
             for section in content.values()):
         return (f"params file {path} must map node names to "
                 "{ros__parameters: {NAME: VALUE, ...}}")
+    for section, values in content.items():          # this node's own sections; not /**
+        if str(section).lstrip("/").rpartition("/")[2] == node:
+            problem = _unknown(_flat_names(values["ros__parameters"]), known)
+            if problem is not None:
+                return f"params file {path}, {section}: {problem}"
     return None
+
+
+def _flat_names(values: dict, prefix: str = "") -> list[str]:
+    """Parameter names as ROS reads a params file: nested maps are dotted names."""
+    names = []
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        names += _flat_names(value, f"{name}.") if isinstance(value, dict) else [name]
+    return names
 
 
 def _yaml_reason(error: yaml.YAMLError) -> str:
