@@ -85,7 +85,10 @@ def main() -> int:
             rss.append({"t_s": round(time.monotonic() - started, 1),
                         **{c.name: c.memory_kb() / 1024 for c in kids}})
             next_reading += args.rss_every
-    spin = lambda: spinner.spin_once(timeout_sec=0.05)  # noqa: E731
+
+    def spin() -> None:
+        spinner.spin_once(timeout_sec=0.05)
+
     # the sim first, and the readers once they have taken what it sent (or DRAIN_S passed)
     stop_all(kids[2:], while_waiting=spin)
     drained_by = time.monotonic() + DRAIN_S
