@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from pidoc_ros.core.plant import add_relative_noise
 from pidoc_ros.online.samples import force_problem
 from pidoc_ros.ros import graph, tables
-from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
+from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
 from pidoc_ros.ros.flow import flush, try_publish
 from pidoc_ros.ros.messages import command_from, nanoseconds, to_time
 from pidoc_ros.ros.parameters import declare_parameters, parameter_values
@@ -64,7 +64,7 @@ class VdpSim(Node):
         self._integrator_failures, self._last_failure = 0, ""
         self._held_back, self._held_back_s = 0, 0.0     # publish attempts a full reader refused
         self._unsent: JointState | None = None          # the sample a full reader held back
-        self._reported_problems = (0, 0, 0)
+        self._problems = Rises()
         self._waiting_for = p["wait_for_subscribers"]
         self._start_episode(p["mu"])
 
@@ -315,10 +315,9 @@ class VdpSim(Node):
     def _level(self, state: str) -> tuple[str, str]:
         """ERROR while the integrator failed since the last status, WARN while inputs were
         refused or a reader held stepping back since then, OK otherwise."""
-        problems = (self._integrator_failures, self._forces_rejected + self._commands_rejected,
-                    self._held_back)
-        new = [now - then for now, then in zip(problems, self._reported_problems)]
-        self._reported_problems = problems
+        new = self._problems.since_last(self._integrator_failures,
+                                        self._forces_rejected + self._commands_rejected,
+                                        self._held_back)
         if new[0]:
             return "ERROR", f"{state}; integrator failed: {self._last_failure}"
         if new[1]:

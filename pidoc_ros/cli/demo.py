@@ -75,17 +75,23 @@ def closed_loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
                     monitor_dir=out)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(prog="pidoc-demo", description=__doc__.splitlines()[0])
-    run = parser.add_argument_group("the demo")
+def add_run_flags(run, timeout: float, output_dir: str, written: str) -> None:
+    """The flags of a command that runs the demo's graph and waits for its windows (`begin`
+    checks them)."""
     run.add_argument("--windows", type=int, default=2, help="trained windows to wait for "
                      "(default: 2)")
-    run.add_argument("--timeout", type=float, default=110.0,
-                     help="give up after this many seconds (default: 110)")
-    run.add_argument("--output-dir", type=Path, default=Path("out/demo"),
-                     help="figures, reports and node logs (default: out/demo)")
+    run.add_argument("--timeout", type=float, default=timeout,
+                     help=f"give up after this many seconds (default: {timeout:g})")
+    run.add_argument("--output-dir", type=Path, default=Path(output_dir),
+                     help=f"{written} (default: {output_dir})")
     run.add_argument("--domain-id", type=int, default=None,
                      help="ROS_DOMAIN_ID for the graph (default: one picked from the pid)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="pidoc-demo", description=__doc__.splitlines()[0])
+    add_run_flags(parser.add_argument_group("the demo"), 110.0, "out/demo",
+                  "figures, reports and node logs")
     loop = parser.add_argument_group("the closed loop (README, 'The closed loop')")
     loop.add_argument("--closed-loop", action="store_true",
                       help="run episodes: episode 0 free, then each episode resets the sim and "

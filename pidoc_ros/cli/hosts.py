@@ -32,6 +32,7 @@ from .demo import (
     SIM_FLAGS,
     Follower,
     Observed,
+    add_run_flags,
     begin,
     children,
     follow,
@@ -208,18 +209,11 @@ class Cut:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="pidoc-hosts", description=__doc__.splitlines()[0])
     run = parser.add_argument_group("the run")
-    run.add_argument("--windows", type=int, default=2, help="trained windows to wait for "
-                     "(default: 2)")
+    add_run_flags(run, 120.0, "out/hosts",
+                  "figures, reports, summary.json, network.json and node logs")
     run.add_argument("--cut-s", type=float, default=5.0,
                      help="cut the simulator host's link for this long once pidoc has half "
                      "of the first window; 0 = no cut (default: 5)")
-    run.add_argument("--timeout", type=float, default=120.0,
-                     help="give up after this many seconds (default: 120)")
-    run.add_argument("--output-dir", type=Path, default=Path("out/hosts"),
-                     help="figures, reports, summary.json, network.json and node logs "
-                     "(default: out/hosts)")
-    run.add_argument("--domain-id", type=int, default=None,
-                     help="ROS_DOMAIN_ID for the graph (default: one picked from the pid)")
     add_setting_flags(parser.add_argument_group(tables.SIM_NODE), SIM_FLAGS)
     add_setting_flags(parser.add_argument_group(tables.PIDOC_NODE), PIDOC_FLAGS)
     return parser

@@ -32,7 +32,7 @@ from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
 from pidoc_ros.online.samples import Sample, Timeline, joint_values, stamp_problem
 
 from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
+from .diagnostics import Rises, diagnostic_array, diagnostic_status
 from .flow import flush
 from .messages import NANO, sample_from, seconds, trajectory_arrays
 from .parameters import declare_parameters, parameter_values
@@ -70,7 +70,7 @@ class PidocMonitor(Node):
         self._timeline = Timeline()
         self._rejected = Counter()
         self._received = self._accepted = self._trajectories = self._unpaired_dropped = 0
-        self._reported_drops = 0
+        self._drops = Rises()
         self._plant_t: list[float] = []
         self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
         self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
@@ -246,7 +246,7 @@ class PidocMonitor(Node):
                   "trajectories_received": self._trajectories,
                   "trajectories_unpaired_dropped": self._unpaired_dropped,
                   "windows_waiting": len(self._awaiting_plant), "reports": self.reports}
-        new, self._reported_drops = total - self._reported_drops, total
+        (new,) = self._drops.since_last(total)
         level, message = ("WARN", f"{new} dropped") if new else ("OK", "receiving")
         self._pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),

@@ -25,7 +25,7 @@ from pidoc_ros.online.windowing import Windower
 from pidoc_ros.online.worker import Job, Outcome, TrainingWorker
 
 from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
+from .diagnostics import Rises, diagnostic_array, diagnostic_status
 from .flow import flush
 from .messages import sample_from, trajectory_msg
 from .parameters import declare_parameters, parameter_values
@@ -75,7 +75,7 @@ class PidocNode(Node):
         self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
         self._unsent_dropped = 0
         self._unacknowledged = 0
-        self._reported_losses = (0, 0)
+        self._losses = Rises()
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.TRAINING_TASK)
@@ -238,9 +238,7 @@ class PidocNode(Node):
         """ERROR while the last window failed; WARN once for samples dropped, or missing from
         the stream (a gap in the stamps), since the last status; OK otherwise."""
         last = self._last
-        lost = (values["samples_dropped"], values["samples_missing"])
-        new = [now - then for now, then in zip(lost, self._reported_losses)]
-        self._reported_losses = lost
+        new = self._losses.since_last(values["samples_dropped"], values["samples_missing"])
         if last is not None and last.error is not None and last.error != "cancelled":
             return "ERROR", f"window {last.job.window.index} failed: {last.error}"
         if any(new):
