@@ -157,7 +157,7 @@ def _rule_problem(rule: str, known: set[str]) -> str | None:
         yaml.safe_load(value)
     except yaml.YAMLError as error:
         return f"malformed value in -p {rule!r}: {_yaml_reason(error)}"
-    return _unknown([name.rpartition(":")[2]], known)
+    return _unknown([name], known)
 
 
 def _file_problem(path: str, node: str, known: set[str]) -> str | None:
