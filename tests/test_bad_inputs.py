@@ -330,8 +330,8 @@ class TestSamples:
     def test_every_window_is_made_of_real_samples_and_is_measured(self, readers):
         """After the whole catalogue: windows trained and reported, none holding a stray."""
         messages = readers.listener.wait_for(
-            lambda m: count(latest_status(m, READERS["pidoc_monitor"]), "reports") >= 1,
-            WAIT_S, "the monitor to report a window")
+            lambda m: count(latest_status(m, READERS["pidoc_monitor"]), "reports") >= 1
+            and m["/pidoc/control"], WAIT_S, "a window, and the monitor's report of it")
         real = {nanoseconds(to_time(k * DT)) for k in range(readers.stream.next)}
         for control in messages["/pidoc/control"]:
             start = nanoseconds(control.header.stamp)

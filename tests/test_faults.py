@@ -244,9 +244,10 @@ def test_a_reset_mid_window_discards_the_partial_buffer_and_the_next_window_star
                          seconds(s.header.stamp) == 0.0), None)
         discarded = episode_0(listener.wait_for(episode_0, WAIT_S, "the reset's t = 0"))
         assert discarded < window, "the reset came after the window had filled"
+        # the status and the trajectory come on two topics, in either order
         status = listener.wait_for(
-            lambda m: count(latest_status(m, "pidoc: training"), "windows_published") >= 1,
-            WAIT_S, "the first window of the new episode")
+            lambda m: count(latest_status(m, "pidoc: training"), "windows_published") >= 1
+            and m["/pidoc/control"], WAIT_S, "the first window of the new episode")
         final = latest_status(status, "pidoc: training")
         assert final["buffer_restarts"] == "1"
         assert count(final, "dropped_discarded_on_restart") == discarded
