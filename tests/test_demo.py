@@ -22,11 +22,11 @@ def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
          "--domain-id", domain, "--timeout", "90"],
         capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "| window start (s) |" in done.stdout
+    assert "| window | start (s) |" in done.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "done"
     assert summary["exit_codes"] == {"pidoc_monitor": 0, "pidoc": 0, "vdp_sim": 0}
-    assert len(summary["windows"]) == 2
+    assert [window["window"] for window in summary["windows"]] == [0, 1]   # pidoc's numbers
     assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == \
         summary["monitor_status"]["samples_received"] == 1000
     for window in summary["windows"]:

@@ -24,7 +24,7 @@ def test_reports_appear_whole_and_one_that_fails_is_logged_counted_and_skipped(t
     writer = _ReportWriter(tmp_path, log)
     (tmp_path / "window_0001.json").mkdir()           # window 1 cannot be written
     for number in range(3):
-        writer.submit(number, {"window": number}, arrays())
+        writer.submit(f"window {number}", f"window_{number:04d}", {"window": number}, arrays())
     assert not writer.close()
     assert writer.failures == 1 and len(log.errors) == 1 and "window 1" in log.errors[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == [
@@ -36,5 +36,5 @@ def test_reports_appear_whole_and_one_that_fails_is_logged_counted_and_skipped(t
 
 def test_a_writer_with_nothing_failed_closes_ok(tmp_path):
     writer = _ReportWriter(tmp_path, Log())
-    writer.submit(0, {}, arrays())
+    writer.submit("window 0", "window_0000", {}, arrays())
     assert writer.close()

@@ -48,8 +48,8 @@ def test_only_the_newest_waiting_window_trains(worker, monkeypatch):
         release.wait(30)
         return real_train(*args, **kwargs)
     monkeypatch.setattr(worker_module, "train", held_train)
-    for index in range(4):
-        worker.submit(job(index))
+    replaced = [worker.submit(job(index)) for index in range(4)]
+    assert [r and r.window.index for r in replaced] == [None, None, 1, 2]
     assert worker.training()[0].window.index == 0
     assert worker.skipped == 2
     release.set()

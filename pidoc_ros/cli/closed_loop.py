@@ -15,6 +15,7 @@ from pathlib import Path
 from pidoc_ros.core.files import to_json, write_whole
 
 from .episodes import Episode, LoopSpec, run_loop
+from .progress import TrainingProgress
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -48,7 +49,8 @@ def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain:
     print(f"\n{HEADER}\n" + "|---" * (HEADER.count("|") - 1) + "|", flush=True)
     started = time.monotonic()
     run = run_loop(spec, out, domain, lambda: bool(stopping),
-                   lambda episode: print(episode_row(episode, args.amplitude), flush=True))
+                   lambda episode: print(episode_row(episode, args.amplitude), flush=True),
+                   TrainingProgress(args.window))
     codes = {c.name: c.exit_code for c in run.kids}
     print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")
     if run.episodes:

@@ -23,6 +23,7 @@ from pidoc_ros.ros import tables
 from .episodes import LoopSpec
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+from .progress import TrainingProgress
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
@@ -126,10 +127,11 @@ class Follower:
     pidoc's training figures per window and its counts, the simulator's count (the last of
     each comes as its node stops)."""
 
-    def __init__(self):
+    def __init__(self, progress: TrainingProgress | None = None):
         from pidoc_ros.ros import graph  # rclpy: only once the children are forked
 
         self.seen = Observed()
+        self._progress = progress
         self._handlers = {
             graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): self._on_control,
             graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK): self._on_plant,
@@ -149,11 +151,28 @@ class Follower:
         return sum("control" in window and start in self.seen.training
                    for start, window in self.seen.windows.items())
 
+    def windows_lost(self, wanted: int) -> str | None:
+        """Why fewer than `wanted` windows will come, once pidoc has accounted for each of
+        them (the sim stops after the wanted windows) and the monitor has measured every one
+        published; None while more may come."""
+        pidoc = self.seen.pidoc
+        lost = {"skipped (training is slower than the windows arrive: see pidoc's log)":
+                pidoc.get("windows_skipped", 0),
+                "dropped unpublished": pidoc.get("windows_dropped_unpublished", 0),
+                "failed": pidoc.get("windows_failed", 0),
+                "cancelled": pidoc.get("windows_cancelled", 0)}
+        published = pidoc.get("windows_published", 0)
+        if published + sum(lost.values()) < wanted or self.windows_complete() < published:
+            return None
+        return f"{self.windows_complete()} of {wanted} windows trained and measured: " + \
+            ", ".join(f"{count:.0f} {why}" for why, count in lost.items() if count)
+
     def _on_control(self, values: dict) -> None:
         start = values["window_start_s"]
         if start not in self.seen.windows or "control" not in self.seen.windows[start]:
             self.seen.windows.setdefault(start, {})["control"] = values
-            print(f"  window at t = {start:.2f} s: control rmse_x {values['rmse_x']:.4g}, "
+            print(f"  window {values['window']:.0f} [t {start:.2f}-{values['window_end_s']:.2f} "
+                  f"s]: control rmse_x {values['rmse_x']:.4g}, "
                   f"radius {values['radius_mean']:.4g}, period {values['period_s']:.4g} s, "
                   f"phase lag {values['phase_lag_s']:.3g} s", flush=True)
 
@@ -162,6 +181,8 @@ class Follower:
 
     def _on_training(self, values: dict) -> None:
         self.seen.pidoc = values
+        if self._progress is not None:
+            self._progress.update(values)
         if "window_start_s" in values and "iterations" in values:
             self.seen.training[values["window_start_s"]] = values
 
@@ -188,7 +209,7 @@ def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Calla
     from pidoc_ros.ros import graph
     from pidoc_ros.ros.runner import executor, retire
 
-    follower = follower or Follower()
+    follower = follower or Follower(TrainingProgress(args.window))
     rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("pidoc_demo", start_parameter_services=False)
     node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, follower.on_diagnostics,
@@ -226,6 +247,8 @@ def _wait_for_windows(args, kids: list[Child], turn, follower: Follower, stop) -
             return f"{dead[0].name} exited early with code {dead[0].process.returncode}"
         if follower.windows_complete() >= args.windows:
             return "done"
+        if (lost := follower.windows_lost(args.windows)) is not None:
+            return lost
     return "timeout"
 
 
@@ -235,7 +258,8 @@ def summary_rows(seen: Observed) -> list[dict]:
         window = seen.windows[window_start]
         control, plant = window.get("control", {}), window.get("plant", {})
         training = seen.training.get(window_start, {})
-        rows.append({"window_start_s": window_start, "iterations": training.get("iterations"),
+        rows.append({"window": control.get("window"), "window_start_s": window_start,
+                     "iterations": training.get("iterations"),
                      "loss": training.get("loss"), "train_time_s": training.get("train_time_s"),
                      "latency_s": training.get("latency_s"), "kernel": training.get("kernel"),
                      **{f"control_{k}": control.get(k) for k in
@@ -248,11 +272,12 @@ def summary_rows(seen: Observed) -> list[dict]:
 
 def print_summary(rows, seen: Observed, kids: list[Child]) -> None:
     print()
-    print("| window start (s) | iterations | loss | train (s) | latency (s) | rmse_x | rmse_x'' | "
-          "radius | period (s) | phase lag (s) | free plant rmse_x |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| window | start (s) | iterations | loss | train (s) | latency (s) | rmse_x | "
+          "rmse_x'' | radius | period (s) | phase lag (s) | free plant rmse_x |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['window_start_s']:.2f} | {cell(r['iterations'], '.0f')} "
+        print(f"| {cell(r['window'], '.0f')} | {r['window_start_s']:.2f} "
+              f"| {cell(r['iterations'], '.0f')} "
               f"| {cell(r['loss'], '.5g')} "
               f"| {cell(r['train_time_s'], '.2f')} | {cell(r['latency_s'], '.2f')} "
               f"| {cell(r['control_rmse_x'], '.4g')} | {cell(r['control_rmse_xddot'], '.4g')} "

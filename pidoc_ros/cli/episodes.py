@@ -21,6 +21,7 @@ from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.ros import tables
 
 from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+from .progress import TrainingProgress
 
 NANO = 1_000_000_000
 EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
@@ -103,14 +104,16 @@ class LoopRun:
 
 def run_loop(spec: LoopSpec, out: Path, domain: int,
              stop: Callable[[], bool] = lambda: False,
-             on_episode: Callable[[Episode], None] = lambda episode: None) -> LoopRun:
-    """Start the graph, run its episodes, stop it; the episodes recorded and how it ended."""
+             on_episode: Callable[[Episode], None] = lambda episode: None,
+             progress: TrainingProgress | None = None) -> LoopRun:
+    """Start the graph, run its episodes, stop it; the episodes recorded and how it ended.
+    `progress` is told each pidoc status."""
     run = LoopRun(kids=spec.children(out / "logs"))
     env = graph_environment(domain)
     try:
         for child in run.kids:
             start(child, env)
-        Recorder(spec, run, domain, stop, on_episode).run()
+        Recorder(spec, run, domain, stop, on_episode, progress).run()
         run.outcome = "done"
     except LoopFailed as failure:
         run.outcome = str(failure)
@@ -125,7 +128,8 @@ class Recorder:
     the nodes are forked (importing it starts threads, and a child forked from a threaded
     process may deadlock before exec)."""
 
-    def __init__(self, spec: LoopSpec, run: LoopRun, domain: int, stop, on_episode):
+    def __init__(self, spec: LoopSpec, run: LoopRun, domain: int, stop, on_episode,
+                 progress: TrainingProgress | None):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
@@ -140,6 +144,7 @@ class Recorder:
         self._spec, self._run, self._stop, self._on_episode = spec, run, stop, on_episode
         self._rclpy, self._trigger, self._nanoseconds = rclpy, Trigger, nanoseconds
         self._retire = retire
+        self._progress = progress
         self._sim = graph.status_name(tables.SIM_NODE, graph.PLANT_TASK)
         self._controller = graph.status_name(tables.CONTROLLER_NODE, graph.CONTROLLER_TASK)
         self._pidoc = graph.status_name(tables.PIDOC_NODE, graph.TRAINING_TASK)
@@ -273,6 +278,8 @@ class Recorder:
         for status in msg.status:
             values = status_values(status)
             self._statuses[status.name] = (status.level[0], values)      # level: one byte
+            if status.name == self._pidoc and self._progress is not None:
+                self._progress.update(values)
             if status.name == self._pidoc and "iterations" in values:
                 self._training[int(values["window_index"])] = values
             elif status.name in self._monitor and "report" in values:

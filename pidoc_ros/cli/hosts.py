@@ -43,6 +43,7 @@ from .demo import (
 )
 from .flags import OneLineParser, add_setting_flags
 from .processes import Child, graph_environment, start, stop_all
+from .progress import TrainingProgress
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_NO_NAMESPACES, EXIT_INTERRUPTED = 0, 1, 3, 130
@@ -149,8 +150,8 @@ class LinkFollower(Follower):
     """The demo's Follower, with pidoc's accepted count as each of its statuses arrived (on
     this process's monotonic clock): what the cut is judged by."""
 
-    def __init__(self):
-        super().__init__()
+    def __init__(self, progress: TrainingProgress):
+        super().__init__(progress)
         self.accepted: list[tuple[float, float]] = []
 
     def on_diagnostics(self, msg) -> None:
@@ -306,7 +307,7 @@ def run(args: argparse.Namespace, out: Path, domain: int, network: Network,
     os.environ.update(OVER_THE_LINKS)               # for this process's own participant
     kids = [replace(child, command=network.command(child.name, child.command))
             for child in children(args, out)]
-    follower = LinkFollower()
+    follower = LinkFollower(TrainingProgress(args.window))
     cut = Cut(network, tables.SIM_NODE, args.cut_s, args.window // 2) if args.cut_s else None
     each_turn = (lambda: cut.advance(follower.accepted)) if cut else (lambda: None)
     print(f"pidoc-hosts: domain {domain}, {args.windows} window(s) of {args.window} samples, "

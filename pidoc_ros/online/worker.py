@@ -61,14 +61,17 @@ class TrainingWorker:
         with self._wakeup:
             return self._current, self.progress if self._current is not None else None
 
-    def submit(self, job: Job) -> None:
+    def submit(self, job: Job) -> Job | None:
+        """Start `job` or let it wait; the waiting job it replaces (now skipped), if any."""
         with self._wakeup:
+            replaced = None
             if self._current is None:
                 self._start(job)
             else:
-                self.skipped += self._next is not None
-                self._next = job
+                replaced, self._next = self._next, job
+                self.skipped += replaced is not None
             self._wakeup.notify()
+            return replaced
 
     def cancel_current(self) -> bool:
         """Stop the run in progress after its current iteration; True if there was one."""

@@ -24,6 +24,10 @@ DIAGNOSTICS = "/diagnostics"         # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                     # rosgraph_msgs/Clock, simulated time
 
 JOINT = "vdp"                        # the one joint name of samples and trajectories
+# pidoc's number of a window, in header.frame_id of its two trajectories, so that the monitor
+# numbers its reports as pidoc numbers the windows (ROS 2 headers have no sequence number,
+# and start stamps repeat: every episode starts at t = 0)
+WINDOW_FRAME_PREFIX = "window_"
 
 # the task part of each diagnostic status name, "<node>: <task>"
 PLANT_TASK = "plant"

@@ -7,7 +7,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pidoc_ros.online.samples import Sample, read_command, read_sample
 
-from .graph import JOINT
+from .graph import JOINT, WINDOW_FRAME_PREFIX
 
 NANO = 1_000_000_000
 
@@ -46,16 +46,26 @@ def command_from(msg, limit: float) -> float | str:
                         limit=limit)
 
 
-def trajectory_msg(t: np.ndarray, trajectory: np.ndarray) -> JointTrajectory:
-    """One point per sample time; stamp = the first sample, time_from_start = t - t[0]."""
+def trajectory_msg(t: np.ndarray, trajectory: np.ndarray,
+                   window: int | None = None) -> JointTrajectory:
+    """One point per sample time; stamp = the first sample, time_from_start = t - t[0];
+    frame_id names the window, if given."""
     x, x_dot, x_ddot = (np.asarray(row, dtype=float).tolist() for row in trajectory)
     msg = JointTrajectory(joint_names=[JOINT])
     msg.header.stamp = to_time(float(t[0]))
+    msg.header.frame_id = "" if window is None else f"{WINDOW_FRAME_PREFIX}{window}"
     offsets = (np.asarray(t, dtype=float) - t[0]).tolist()
     msg.points = [JointTrajectoryPoint(positions=[p], velocities=[v], accelerations=[a],
                                        time_from_start=to_duration(dt))
                   for p, v, a, dt in zip(x, x_dot, x_ddot, offsets)]
     return msg
+
+
+def window_number(msg: JointTrajectory) -> int | None:
+    """The window number pidoc put in the trajectory's frame_id, if any."""
+    frame = msg.header.frame_id
+    number = frame.removeprefix(WINDOW_FRAME_PREFIX)
+    return int(number) if frame.startswith(WINDOW_FRAME_PREFIX) and number.isdigit() else None
 
 
 def trajectory_arrays(msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:

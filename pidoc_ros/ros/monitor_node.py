@@ -34,7 +34,7 @@ from pidoc_ros.online.samples import Sample, Timeline, joint_values, stamp_probl
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
 from .flow import flush
-from .messages import NANO, sample_from, seconds, trajectory_arrays
+from .messages import NANO, sample_from, seconds, trajectory_arrays, window_number
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
@@ -81,6 +81,7 @@ class PidocMonitor(Node):
         # pairs whose plant samples are still on their way: ((start, t, control, desired), since)
         self._awaiting_plant: list[tuple[tuple, float]] = []
         self.reports = 0
+        self._windows_reported: set[int | None] = set()
         self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                           graph.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
@@ -89,10 +90,13 @@ class PidocMonitor(Node):
                                  graph.RESULT_READER_QOS)
         self.create_subscription(JointTrajectory, graph.DESIRED, self._on_desired,
                                  graph.RESULT_READER_QOS)
+        values = parameter_values(self, self.PARAMETERS)
         self.get_logger().info(
-            f"measuring {self.resolve_topic_name(graph.CONTROL)} against "
-            f"{self.resolve_topic_name(graph.DESIRED)}"
-            + (f"; reports in {output_dir}" if output_dir else ""))
+            f"measuring {self.resolve_topic_name(graph.CONTROL)} and the plant's "
+            f"{self.resolve_topic_name(graph.CHARGE)} against "
+            f"{self.resolve_topic_name(graph.DESIRED)} (WARN above rmse_x = "
+            f"{values['rmse_warn']:g} Lam, ERROR above {values['rmse_error']:g} Lam); "
+            + (f"reports in {output_dir}" if output_dir else "no output_dir: no report files"))
         steady_timer(self, PLANT_WAIT_CHECK_S, self._report_ready)
         steady_timer(self, STATUS_PERIOD_S, self._input)
 
@@ -155,14 +159,15 @@ class PidocMonitor(Node):
             return
         self._trajectories += 1
         waiting = self._unpaired[kind]
-        waiting.append((seconds(msg.header.stamp), t, values))
+        waiting.append(((seconds(msg.header.stamp), window_number(msg)), t, values))
         if len(waiting) > UNPAIRED_LIMIT:      # its other half was lost: bounded, and counted
             waiting.pop(0)
             self._unpaired_dropped += 1
         self._pair()
 
     def _pair(self) -> None:
-        """Each control trajectory with the first desired one of the same stamp, in order."""
+        """Each control trajectory with the first desired one of the same stamp and window
+        number, in order."""
         controls, desireds = self._unpaired["control"], self._unpaired["desired"]
         for control in list(controls):
             match = next((d for d in desireds if d[0] == control[0]), None)
@@ -190,7 +195,20 @@ class PidocMonitor(Node):
             self._awaiting_plant.pop(0)
             self._report(*pair)
 
-    def _report(self, start: float, t, control, desired) -> None:
+    def _names(self, window: int | None) -> tuple[int, str, str]:
+        """The window's number, its name for the log and its files' stem: pidoc's number
+        where the trajectories carry it, else the monitor's count. A restarted pidoc numbers
+        from 0 again; the report's own number then keeps its files apart."""
+        number = self.reports if window is None else window
+        name, stem = f"window {number}", f"window_{number:04d}"
+        if window is not None and window in self._windows_reported:
+            name, stem = f"{name} (report {self.reports})", f"{stem}_report_{self.reports:04d}"
+        self._windows_reported.add(window)
+        return number, name, stem
+
+    def _report(self, key: tuple[float, int | None], t, control, desired) -> None:
+        start, window = key
+        number, name, stem = self._names(window)
         # x_D = Lam sin t, x_D' = Lam cos t: Lam exactly, at every point
         amplitude = float(np.median(np.hypot(desired[0], desired[1])))
         values = parameter_values(self, self.PARAMETERS)
@@ -204,8 +222,8 @@ class PidocMonitor(Node):
         plant_metrics = {**trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude),
                          **plant_tracking(plant_t, plant[0], plant[2], amplitude, reference)} \
             if plant_t.size >= 2 else None
-        common = {"report": self.reports, "window_start_s": start, "window_end_s": float(t[-1]),
-                  "points": len(t), "amplitude_desired": amplitude}
+        common = {"report": self.reports, "window": number, "window_start_s": start,
+                  "window_end_s": float(t[-1]), "points": len(t), "amplitude_desired": amplitude}
         statuses = [diagnostic_status(self._control_status,
                                       *self._grade(control_metrics, amplitude, values),
                                       {**common, **control_metrics})]
@@ -217,14 +235,15 @@ class PidocMonitor(Node):
         self._pub.publish(diagnostic_array(self.get_clock().now().to_msg(), statuses))
         self.reports += 1
         self.get_logger().info(
-            f"window at t={start:.2f} s: control rmse_x {control_metrics['rmse_x']:.4g}, radius "
-            f"{control_metrics['radius_mean']:.4g}, period {control_metrics['period_s']:.4g} s, "
+            f"{name} [t {start:.2f}-{t[-1]:.2f} s]: control rmse_x "
+            f"{control_metrics['rmse_x']:.4g}, radius {control_metrics['radius_mean']:.4g}, "
+            f"period {control_metrics['period_s']:.4g} s, "
             f"phase lag {control_metrics['phase_lag_s']:.3g} s"
             + (f"; plant rmse_x {plant_metrics['rmse_x']:.4g}" if plant_metrics else ""))
         if self._writer is not None:
-            self._writer.submit(self.reports - 1, {
-                "window_start_s": start, "amplitude": amplitude, "control": control_metrics,
-                "plant": plant_metrics},
+            self._writer.submit(name, stem, {
+                "window": number, "report": common["report"], "window_start_s": start,
+                "amplitude": amplitude, "control": control_metrics, "plant": plant_metrics},
                 (t, control, plant, amplitude))
 
     @staticmethod
@@ -274,12 +293,14 @@ class _ReportWriter:
                                         daemon=True)
         self._thread.start()
 
-    def submit(self, number: int, report: dict, arrays) -> None:
+    def submit(self, name: str, stem: str, report: dict, arrays) -> None:
+        """`name` ("window 3") for the log and the figure, `stem` ("window_0003") for the
+        files."""
         try:
-            self._queue.put_nowait((number, report, arrays))
+            self._queue.put_nowait((name, stem, report, arrays))
         except queue.Full:
             self.failures += 1
-            self._logger.error(f"window {number}: report not written: {REPORTS_QUEUED_LIMIT} "
+            self._logger.error(f"{name}: report not written: {REPORTS_QUEUED_LIMIT} "
                                "reports are already waiting for the writer")
 
     def close(self, timeout: float = 30.0) -> bool:
@@ -294,19 +315,19 @@ class _ReportWriter:
                 self._write(*item)
             except Exception as error:             # a full disk must not stop later reports
                 self.failures += 1
-                self._logger.error(f"window {item[0]}: report not written: "
+                self._logger.error(f"{item[0]}: report not written: "
                                    f"{type(error).__name__}: {error}")
 
-    def _write(self, number: int, report: dict, arrays) -> None:
+    def _write(self, name: str, stem: str, report: dict, arrays) -> None:
         from pidoc_ros.paper.plotting import plot_trajectory
 
         t, control, plant, amplitude = arrays
-        stem = self._directory / f"window_{number:04d}"
+        stem = self._directory / stem
         write_whole(stem.with_suffix(".json"),
                      lambda path: path.write_text(to_json(report)))
         write_whole(stem.with_suffix(".png"), lambda path: plot_trajectory(
             path, t, control, plant[0], plant[1], amplitude,
-            title=f"window {number}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
+            title=f"{name}, t = {t[0]:.2f}-{t[-1]:.2f} s"))
 
 
 def main(args=None) -> int:
