@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from rosbags.rosbag2 import Reader
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,13 +26,20 @@ def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
     assert "| window | start (s) |" in done.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "done"
-    assert summary["exit_codes"] == {"pidoc_monitor": 0, "pidoc": 0, "vdp_sim": 0}
+    assert summary["exit_codes"] == {"pidoc_record": 0, "pidoc_monitor": 0, "pidoc": 0,
+                                     "vdp_sim": 0}
     assert [window["window"] for window in summary["windows"]] == [0, 1]   # pidoc's numbers
     assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == \
         summary["monitor_status"]["samples_received"] == 1000
     for window in summary["windows"]:
         assert window["iterations"] <= 60 and window["control_rmse_x"] >= 0
     assert (tmp_path / "window_0000.png").exists() and (tmp_path / "window_0001.json").exists()
-    for name in ("vdp_sim", "pidoc", "pidoc_monitor"):
+    with Reader(tmp_path / "bag") as bag:      # the run, recorded: every sample published
+        counts = {c.topic: c.msgcount for c in bag.connections}
+        assert sum(1 for _ in bag.messages([c for c in bag.connections
+                                            if c.topic == "/vdp/charge"])) == 1000
+    assert counts["/vdp/charge"] == summary["samples_published"]
+    assert counts["/pidoc/control"] == counts["/pidoc/desired"] == 2
+    for name in ("vdp_sim", "pidoc", "pidoc_monitor", "pidoc_record"):
         log = (tmp_path / "logs" / f"{name}.log").read_text()
         assert "Traceback" not in log

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pidoc_ros.core.files import to_json, write_whole
 
+from .demo import BAG, print_recording
 from .episodes import Episode, LoopSpec, run_loop
 from .progress import TrainingProgress
 from .text import cell
@@ -66,6 +67,7 @@ def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain:
         "episodes": [{**e.figures(args.amplitude), "training": e.training,
                       "trajectory": (e.monitor or {}).get("control")} for e in run.episodes]})))
     print(f"figures and reports: {out} (closed_loop.png, window_NNNN.png, summary.json)")
+    print_recording(out / BAG, spec.recorder)
     if not run.ok:
         print(run.failed_logs())
     if stopping:

@@ -1,8 +1,9 @@
 """`pidoc-demo`: the nodes as separate processes, one consistent set of parameters.
 
 Starts pidoc_monitor, pidoc and vdp_sim in their own ROS domain with localhost discovery,
-follows /diagnostics until N windows are trained and measured (or a timeout, or a node
-dies), prints a summary, and shuts every process down: SIGINT, then SIGTERM, then kill.
+with pidoc-record recording the run into OUTPUT_DIR/bag, follows /diagnostics until N windows
+are trained and measured (or a timeout, or a node dies), prints a summary, and shuts every
+process down: SIGINT, then SIGTERM, then kill.
 Each child also gets SIGTERM from the kernel should the demo itself die. With
 `--closed-loop`, vdp_controller joins them and the demo runs episodes (`closed_loop`).
 """
@@ -22,7 +23,15 @@ from pidoc_ros.ros import tables
 
 from .episodes import LoopSpec
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
-from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+from .processes import (
+    Child,
+    graph_environment,
+    node_child,
+    recorder_child,
+    start,
+    status_values,
+    stop_all,
+)
 from .progress import TrainingProgress
 from .text import cell
 
@@ -30,6 +39,7 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 TURN_S = 0.2
 HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
 PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
+BAG = "bag"                         # the recording of the run, in the output directory
 
 
 @dataclass
@@ -64,8 +74,9 @@ CONTROLLER_FLAGS = _demo_settings(tables.CONTROLLER_PARAMETERS,
                                   ("law", "kp", "kd", "mu_model", "u_max"))
 
 
-def closed_loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
-    """The graph of `--closed-loop`: the demo's flags, the controller following PIDOC."""
+def closed_loop_spec(args: argparse.Namespace, out: Path, recorder: Child) -> LoopSpec:
+    """The graph of `--closed-loop`: the demo's flags, the controller following PIDOC,
+    recorded."""
     sim = {s.name: getattr(args, s.name) for s in SIM_FLAGS}
     sim.update(lockstep=args.lockstep)
     controller = {s.name: getattr(args, s.name) for s in CONTROLLER_FLAGS}
@@ -73,7 +84,7 @@ def closed_loop_spec(args: argparse.Namespace, out: Path) -> LoopSpec:
     pidoc = {s.name: getattr(args, s.name) for s in PIDOC_FLAGS}
     pidoc.update(hop=args.window)                          # one window per episode
     return LoopSpec(sim, controller, args.window, episodes=args.episodes, pidoc=pidoc,
-                    monitor_dir=out)
+                    monitor_dir=out, recorder=recorder)
 
 
 def add_run_flags(run, timeout: float, output_dir: str, written: str) -> None:
@@ -107,7 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def children(args: argparse.Namespace, out: Path) -> list[Child]:
+def children(args: argparse.Namespace, out: Path, recorded: bool = False) -> list[Child]:
+    """The three nodes; `recorded`: a recorder (`recorder_child`) reads the samples and the
+    trajectories too, and the simulator and pidoc wait for it as for the others, so that it
+    misses none."""
     logs = out / "logs"
     # the simulator stops with the last sample of the last wanted window (samples 0 .. n-1)
     duration = (args.window + (args.windows - 1) * args.hop - 1) * args.dt
@@ -117,8 +131,10 @@ def children(args: argparse.Namespace, out: Path) -> list[Child]:
     sim_time = {"use_sim_time": True}
     return [
         node_child(tables.MONITOR_NODE, logs, output_dir=str(out.resolve()), **sim_time),
-        node_child(tables.PIDOC_NODE, logs, **pidoc, **sim_time, wait_for_readers=1),
-        node_child(tables.SIM_NODE, logs, **sim, duration=duration, wait_for_subscribers=2),
+        node_child(tables.PIDOC_NODE, logs, **pidoc, **sim_time,
+                   wait_for_readers=1 + recorded),
+        node_child(tables.SIM_NODE, logs, **sim, duration=duration,
+                   wait_for_subscribers=2 + recorded),
     ]
 
 
@@ -324,33 +340,49 @@ def main(argv=None) -> int:
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1 (got {args.episodes})")
     out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS)
+    try:
+        recorder = recorder_child(out / BAG, out / "logs")
+    except ValueError as error:
+        parser.error(f"--output-dir {out}: {error}")
     if args.closed_loop:
         from .closed_loop import run_closed_loop
 
-        return run_closed_loop(closed_loop_spec(args, out), args, out, domain, stopping)
+        return run_closed_loop(closed_loop_spec(args, out, recorder), args, out, domain,
+                               stopping)
 
     env = graph_environment(domain)
-    kids = children(args, out)
+    kids = children(args, out, recorded=True)
     print(f"pidoc-demo: domain {domain}, {args.windows} window(s) of {args.window} samples, "
           f"real_time_factor {args.real_time_factor}; logs in {out / 'logs'}", flush=True)
     started = time.monotonic()
     try:
+        start(recorder, env)            # first, and the nodes wait for it: it misses nothing
         for child in kids:
             start(child, env)
         seen, outcome = follow(args, kids, domain, lambda: bool(stopping))
     finally:
         stop_all(kids)
+        stop_all([recorder])            # last, once the nodes' final statuses are out
+    kids = [recorder, *kids]
     rows = summary_rows(seen)
     print_summary(rows, seen, kids)
     codes = {c.name: c.exit_code for c in kids}
     print(f"exit codes: {codes}; {outcome} after {time.monotonic() - started:.1f} s")
     write_summary(out / "summary.json", outcome, rows, seen, kids)
     print(f"figures and reports: {out}")
+    print_recording(out / BAG, recorder)
     if outcome != "done":
         print_failed_logs(kids, outcome)
     if stopping:
         return EXIT_INTERRUPTED
     return EXIT_OK if outcome == "done" and all(c == 0 for c in codes.values()) else EXIT_FAILED
+
+
+def print_recording(bag: Path, recorder: Child) -> None:
+    # rclpy, which record imports, only once the children are forked
+    from .record import bag_summary
+
+    print(f"recording: {bag_summary(bag)} (pidoc-record's log: {recorder.log_path})")
 
 
 def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,

@@ -42,24 +42,27 @@ class LoopSpec:
     episodes: int = 0                     # controlled episodes after episode 0
     pidoc: dict | None = None             # None: no PIDOC in the graph
     monitor_dir: Path | None = None       # None: no monitor
+    recorder: Child | None = None         # pidoc-record, or None: not recorded
 
     def children(self, logs: Path) -> list[Child]:
-        """Readers first; the simulator holds its first step until all of them (and the
-        runner) have matched, and PIDOC holds each trajectory until its readers have."""
+        """Readers first (the recorder, if any, reads every topic); the simulator holds its
+        first step until all of them (and the runner) have matched, and PIDOC holds each
+        trajectory until its readers have."""
         sim_time = {"use_sim_time": True}
         monitor = self.monitor_dir is not None
-        kids = []
+        recorded = self.recorder is not None
+        kids = [self.recorder] if recorded else []
         if monitor:
             kids.append(node_child(tables.MONITOR_NODE, logs,
                                    output_dir=str(self.monitor_dir.resolve()), **sim_time))
         if self.pidoc is not None:              # pidoc/control: the controller, the monitor
             kids.append(node_child(tables.PIDOC_NODE, logs, **self.pidoc, **sim_time,
-                                   wait_for_readers=1 + monitor))
+                                   wait_for_readers=1 + monitor + recorded))
         # vdp/command: the simulator, the runner, the monitor
         kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller,
-                               wait_for_readers=2 + monitor))
+                               wait_for_readers=2 + monitor + recorded))
         # vdp/charge: the controller, the runner, the monitor, pidoc
-        samples_readers = 2 + monitor + (self.pidoc is not None)
+        samples_readers = 2 + monitor + recorded + (self.pidoc is not None)
         kids.append(node_child(tables.SIM_NODE, logs, **self.sim,
                                duration=(self.samples - 1) * self.sim["dt"],
                                wait_for_subscribers=samples_readers))
@@ -118,7 +121,9 @@ def run_loop(spec: LoopSpec, out: Path, domain: int,
     except LoopFailed as failure:
         run.outcome = str(failure)
     finally:
-        stop_all(run.kids)
+        # the recorder last, once the nodes' final statuses are out
+        stop_all([c for c in run.kids if c is not spec.recorder])
+        stop_all([spec.recorder] if spec.recorder is not None else [])
     return run
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -23,6 +24,7 @@ STOP_GRACE_S = (5.0, 3.0)           # after SIGINT, then after SIGTERM
 MODULES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
            "pidoc_monitor": "pidoc_ros.ros.monitor_node",
            "vdp_controller": "pidoc_ros.ros.controller_node"}
+RECORDER = "pidoc_record"
 
 
 @dataclass
@@ -58,6 +60,18 @@ def node_child(node: str, logs: Path, **params) -> Child:
     """The node `node` (a key of MODULES) with these parameters, logging to logs/NODE.log."""
     command = [sys.executable, "-m", MODULES[node], *ros_args(**params)]
     return Child(node, command, logs / f"{node}.log")
+
+
+def recorder_child(bag: Path, logs: Path) -> Child:
+    """pidoc-record into `bag`, replacing an earlier run's bag there, as a command's other
+    outputs are replaced (raises ValueError if `bag` holds anything else)."""
+    if (bag / "metadata.yaml").is_file() or any(bag.glob("*.mcap")):
+        shutil.rmtree(bag)
+    if bag.exists():
+        raise ValueError(f"{bag} must be an earlier run's bag or absent (it holds other "
+                         "files); move it away")
+    return Child(RECORDER, [sys.executable, "-m", "pidoc_ros.cli.record", str(bag)],
+                 logs / f"{RECORDER}.log")
 
 
 def ros_args(**params) -> list[str]:

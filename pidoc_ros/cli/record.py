@@ -1,0 +1,315 @@
+"""`pidoc-record OUT_DIR [TOPIC ...]`: the graph's topics into a rosbag2 bag (MCAP storage).
+
+What `ros2 bag record` does, for machines without the ROS 2 command line: each topic's type
+comes from the graph, its subscription matches what the publishers offer (reliable, and
+transient local for the latched topics), and every message is written as the serialized
+bytes that came, stamped with the time it was received, with the publishers' QoS as the
+topic's offered_qos_profiles. The bag is written by rosbags in the format of Jazzy's rosbag2
+(OUT_DIR/metadata.yaml and OUT_DIR/OUT_DIR.mcap), which `ros2 bag info` and `ros2 bag play`,
+Foxglove and PlotJuggler read. A topic that has no publisher yet is picked up when one appears.
+
+Nothing is lost unseen: the readers keep every message until it is taken (KEEP_ALL, which
+paces a KEEP_ALL writer such as the samples', `flow`), what they hold when the stop comes is
+taken before the bag is closed, and the messages received and written are counted, on
+/diagnostics and in the last line.
+"""
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy._rclpy_pybind11 import UnknownROSArgsError
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy
+from rclpy.utilities import remove_ros_args
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.typesys import Stores, get_typestore
+
+from pidoc_ros.core.files import why_unwritable
+from pidoc_ros.ros import graph
+from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
+from pidoc_ros.ros.flow import flush
+from pidoc_ros.ros.runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
+
+from .echo import matching_qos, message_class
+from .flags import OneLineParser
+
+NAME = "pidoc_record"
+RECORDING_TASK = "recording"
+# the project's topics (`graph`): /clock too, so that a replay into nodes with use_sim_time
+# (`ros2 bag play` without --clock) gives them the simulated time the samples were stamped in
+DEFAULT_TOPICS = (graph.CHARGE, graph.COMMAND, graph.FORCE, graph.CONTROL, graph.DESIRED,
+                  graph.DIAGNOSTICS, graph.CLOCK)
+BAG_VERSION = 9                      # the rosbag2 format of Jazzy
+DISCOVERY_PERIOD_S = 0.1             # as ros2 bag record polls the graph for new topics
+STATUS_PERIOD_S = 1.0
+PROGRESS_PERIOD_S = 5.0
+LOG_THROTTLE_S = 5.0
+TAKE_WAITING_S = 2.0                 # longest the stop spends on what the readers still hold
+NANO = 1_000_000_000
+# the definitions of the std, sensor, trajectory, diagnostic and rosgraph messages of Jazzy,
+# which the MCAP schemas carry; each is checked against the publishers' type hash
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@dataclass
+class Recorded:
+    """One topic in the bag, and its counts."""
+    topic: str
+    connection: Connection
+    received: int = 0
+    written: int = 0
+    subscription: object = None
+
+
+def bag_qos(profile) -> Qos:
+    """A publisher's offered QoS (rclpy's QoSProfile) as rosbag2 keeps it in the metadata; the
+    policies' names are rmw's in both."""
+    def period(duration) -> QosTime:
+        return QosTime(*divmod(duration.nanoseconds, NANO))
+    return Qos(QosHistory[profile.history.name], profile.depth,
+               QosReliability[profile.reliability.name], QosDurability[profile.durability.name],
+               period(profile.deadline), period(profile.lifespan),
+               QosLiveliness[profile.liveliness.name], period(profile.liveliness_lease_duration),
+               profile.avoid_ros_namespace_conventions)
+
+
+def definition_problem(publishers) -> str | None:
+    """Why a topic with these publishers cannot go into the bag, or None: its one type must be
+    in the typestore, with the type hash its publishers give."""
+    type_names = sorted({p.topic_type for p in publishers})
+    if len(type_names) != 1:
+        return f"published with {len(type_names)} types ({', '.join(type_names)}); one is needed"
+    type_name = type_names[0]
+    if type_name not in TYPESTORE.fielddefs:
+        return f"no definition of {type_name} in rosbags' Jazzy typestore"
+    expected = TYPESTORE.hash_rihs01(type_name)
+    offered = sorted({str(p.topic_type_hash) for p in publishers} - {expected})
+    if offered:
+        return (f"{type_name} is published with type hash {', '.join(offered)}, rosbags' Jazzy "
+                f"definition has {expected}: the bag's schema would not describe the data")
+    return None
+
+
+def counts_text(counts: dict[str, int]) -> str:
+    """"1000 messages: /vdp/charge 1000, ..."; the same words for a recorder and a bag."""
+    listed = ", ".join(f"{topic} {count}" for topic, count in counts.items())
+    return f"{sum(counts.values())} messages" + (f": {listed}" if listed else "")
+
+
+def bag_summary(bag: Path) -> str:
+    """What a closed bag's metadata lists, in the recorder's words; or that there is none."""
+    try:
+        with Reader(bag) as reader:
+            return f"{bag}, {counts_text({c.topic: c.msgcount for c in reader.connections})}"
+    except (OSError, ReaderError) as error:
+        return f"no closed bag at {bag} ({error})"
+
+
+class Recorder(Node):
+    NAME = NAME
+    PARAMETERS: list = []
+
+    def __init__(self, bag: Path, topics: list[str]):
+        super().__init__(self.NAME)
+        self._bag = bag
+        self._wanted = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        self._recorded: dict[str, Recorded] = {}
+        self._refused: dict[str, str] = {}                 # topic: why it is not recorded
+        self._last_failure, self._state = "", "recording"
+        self._failures = Rises()
+        self._progress = (time.monotonic(), 0)
+        self._status_name = graph.status_name(self.get_fully_qualified_name(), RECORDING_TASK)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
+                                                      graph.DIAGNOSTICS_QOS)
+        self._writer = Writer(bag, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        try:
+            self._writer.open()
+        except (OSError, WriterError) as error:
+            raise StartupError(f"cannot write the bag {bag}: {error}") from None
+        self._discovery = steady_timer(self, DISCOVERY_PERIOD_S, self._discover)
+        steady_timer(self, STATUS_PERIOD_S, self._status)
+        steady_timer(self, PROGRESS_PERIOD_S, self._report)
+        self.get_logger().info(f"recording into {bag} (rosbag2, MCAP): "
+                               f"{', '.join(self._wanted)}, each once it has a publisher")
+
+    def _waiting(self) -> list[str]:
+        return [t for t in self._wanted if t not in self._recorded and t not in self._refused]
+
+    def _discover(self) -> None:
+        """Each wanted topic once another node publishes it (this one's own statuses are not
+        a reason to record /diagnostics, and its QoS is no publisher's offer)."""
+        for topic in self._waiting():
+            publishers = [p for p in self.get_publishers_info_by_topic(topic)
+                          if (p.node_name, p.node_namespace) != (self.get_name(),
+                                                                  self.get_namespace())]
+            if publishers:
+                self._start(topic, publishers)
+        if not self._waiting():
+            self._discovery.cancel()
+
+    def _start(self, topic: str, publishers) -> None:
+        """Subscribe as the publishers offer, keeping every message until it is written."""
+        type_name = publishers[0].topic_type
+        problem = definition_problem(publishers)
+        if problem is None:
+            try:
+                msg_type = message_class(type_name)
+            except (ImportError, AttributeError, ValueError):
+                problem = f"no Python message class for {type_name} here"
+        if problem is not None:
+            self._refused[topic] = problem
+            self.get_logger().warning(f"not recording {topic}: {problem}")
+            return
+        qos = matching_qos(self, topic)       # this node's statuses offer the most: no change
+        qos.history = HistoryPolicy.KEEP_ALL
+        record = Recorded(topic, self._writer.add_connection(
+            topic, type_name, typestore=TYPESTORE,
+            offered_qos_profiles=[bag_qos(p.qos_profile) for p in publishers]))
+        record.subscription = self.create_subscription(
+            msg_type, topic, functools.partial(self._write, record), qos, raw=True)
+        self._recorded[topic] = record
+        self.get_logger().info(f"recording {topic} ({type_name}; {len(publishers)} publishers "
+                               f"offer {qos.reliability.name.lower()}, "
+                               f"{qos.durability.name.lower()})")
+
+    def _write(self, record: Recorded, data: bytes) -> None:
+        """The bytes as they came, stamped with the time received (as rosbag2 does)."""
+        record.received += 1
+        try:
+            self._writer.write(record.connection, self.get_clock().now().nanoseconds, data)
+        except (OSError, WriterError) as error:
+            self._last_failure = f"{record.topic}: {error}"
+            self.get_logger().error(f"could not write a message of {record.topic}: {error} "
+                                    f"({self._unwritten()} not written so far)",
+                                    throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        record.written += 1
+
+    def _unwritten(self) -> int:
+        return sum(r.received - r.written for r in self._recorded.values())
+
+    def _written(self) -> dict[str, int]:
+        return {r.topic: r.written for r in self._recorded.values()}
+
+    def _status(self) -> None:
+        """ERROR while messages went unwritten since the last status, WARN while a topic is
+        refused, OK otherwise."""
+        unwritten = self._unwritten()
+        values = {"state": self._state, "bag": str(self._bag),
+                  "messages_received": sum(r.received for r in self._recorded.values()),
+                  "messages_written": sum(self._written().values()),
+                  "messages_unwritten": unwritten, "last_write_failure": self._last_failure,
+                  "topics_waiting": " ".join(self._waiting()),
+                  **{f"refused {topic}": why for topic, why in self._refused.items()},
+                  **self._written()}
+        level, message = "OK", self._state
+        if self._failures.since_last(unwritten)[0]:
+            level, message = "ERROR", f"{self._state}; messages not written: {self._last_failure}"
+        elif self._refused:
+            level, message = "WARN", f"{self._state}; {len(self._refused)} topics refused"
+        self._diagnostics_pub.publish(diagnostic_array(
+            self.get_clock().now().to_msg(),
+            [diagnostic_status(self._status_name, level, message, values)]))
+
+    def _report(self) -> None:
+        then, before = self._progress
+        now, written = time.monotonic(), sum(self._written().values())
+        if written != before:
+            self.get_logger().info(f"{counts_text(self._written())} written so far "
+                                   f"({(written - before) / (now - then):.0f}/s)")
+        self._progress = (now, written)
+
+    def _take_waiting(self) -> None:
+        """What the readers hold when the stop comes: their writers count it as delivered, so
+        it would go with this process unless taken now (as rclpy's executors take it)."""
+        deadline = time.monotonic() + TAKE_WAITING_S
+        for record in self._recorded.values():
+            subscription = record.subscription
+            while time.monotonic() < deadline:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
+                self._write(record, taken[0])
+
+    def close(self) -> int:
+        """The bag closed (metadata.yaml written), then the last status and line with the
+        counts; the exit code: failed if a message received was not written or the bag could
+        not be closed."""
+        self._take_waiting()
+        code = EXIT_OK
+        try:
+            self._writer.close()
+            self._state = "closed"
+        except (OSError, WriterError) as error:
+            self._state, self._last_failure = "not closed", f"closing: {error}"
+            code = EXIT_FAILED
+        unwritten = self._unwritten()
+        self._status()
+        flush(self._diagnostics_pub)
+        missing = [f"{t} ({why})" for t, why in self._refused.items()] + \
+            [f"{t} (no publisher)" for t in self._waiting()]
+        line = (f"bag {self._bag} {self._state}: {counts_text(self._written())}; "
+                + (f"{unwritten} received messages NOT written ({self._last_failure})"
+                   if unwritten else "every message received was written")
+                + (f"; not recorded: {', '.join(missing)}" if missing else ""))
+        (self.get_logger().error if unwritten or code else self.get_logger().info)(line)
+        return EXIT_FAILED if unwritten else code
+
+
+def bag_problem(path: Path) -> str | None:
+    """Why no bag can be made at `path`, or None: a bag is a new directory, never one that
+    exists (rosbag2 refuses to write into one too)."""
+    if path.exists() or path.is_symlink():
+        return "exists already: a bag is written into a new directory"
+    problem = why_unwritable(path.parent, "directory")
+    return None if problem is None else f"cannot be made in {path.parent}: {problem}"
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(
+        prog="pidoc-record", description=__doc__.splitlines()[0].replace("`", ""),
+        epilog="ROS arguments follow --ros-args, e.g. -r __ns:=/robot1 to record a "
+               "namespaced graph (relative topic names resolve in the namespace), or "
+               "-p use_sim_time:=true to stamp messages in simulated time.")
+    parser.add_argument("out_dir", metavar="OUT_DIR", type=Path,
+                        help="the bag: a directory that does not exist yet")
+    parser.add_argument("topics", metavar="TOPIC", nargs="*", default=list(DEFAULT_TOPICS),
+                        help=f"the topics (default: {' '.join(DEFAULT_TOPICS)})")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else ["pidoc-record", *argv]
+    parser = build_parser()
+    try:
+        args = parser.parse_args(remove_ros_args(argv)[1:])
+    except UnknownROSArgsError as error:
+        parser.error(f"unknown ROS arguments {error}")
+    if (problem := bag_problem(args.out_dir)) is not None:
+        parser.error(f"OUT_DIR {args.out_dir} {problem}")
+
+    class Recording(Recorder):
+        """This command's bag and topics: run_node makes the node from a class."""
+
+        def __init__(self):
+            super().__init__(args.out_dir, args.topics)
+    return run_node(Recording, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
