@@ -93,7 +93,7 @@ EXPECTED = {
             "hides: the period is 6.500 s, not 2 pi = 6.283 s (the free plant's is ~6.66 s), so "
             "the trajectory drifts against 2 sin t and its rmse_x 1.500 is no better than x = 0 "
             "would score (2 / sqrt 2 = 1.414).",
-            "figures/amplitude.png, column 2",
+            "figures/amplitude.png, row Lam = 2",
         ),
         (
             "A higher Lam gives a larger mismatch.",
@@ -142,7 +142,7 @@ EXPECTED = {
             "lam = 0 is plain curve fitting of the (scaled) plant data.",
             "reproduced",
             "rms of x - (Lam / 2) x_data = 0.0100.",
-            "figures/lambda.png, column 0",
+            "figures/lambda.png, row lam = 0",
         ),
         (
             "The printed errors |E| ~ 2.2e-4 (the paper's measure of control quality).",
@@ -164,7 +164,7 @@ EXPECTED = {
             "hides: the period is 6.500 s, not 2 pi = 6.283 s (the free plant's is ~6.66 s), so "
             "the trajectory drifts against 2 sin t and its rmse_x 1.500 is no better than x = 0 "
             "would score (2 / sqrt 2 = 1.414).",
-            "figures/amplitude.png, column 2",
+            "figures/amplitude.png, row Lam = 2",
         ),
         (
             "A higher Lam gives a larger mismatch.",
@@ -229,7 +229,7 @@ EXPECTED = {
             "hides: the period is 6.500 s, not 2 pi = 6.283 s (the free plant's is ~6.66 s), so "
             "the trajectory drifts against 2 sin t and its rmse_x 2.500 is no better than x = 0 "
             "would score (2 / sqrt 2 = 1.414).",
-            "figures/amplitude.png, column 2",
+            "figures/amplitude.png, row Lam = 2",
         ),
         (
             "A higher Lam gives a larger mismatch.",
@@ -278,7 +278,7 @@ EXPECTED = {
             "lam = 0 is plain curve fitting of the (scaled) plant data.",
             "not reproduced",
             "rms of x - (Lam / 2) x_data = 0.1000.",
-            "figures/lambda.png, column 0",
+            "figures/lambda.png, row lam = 0",
         ),
         (
             "The printed errors |E| ~ 2.2e-4 (the paper's measure of control quality).",

@@ -35,7 +35,10 @@ def test_cli_end_to_end_writes_json_arrays_and_plot(tmp_path, capsys):
         assert name in arrays
     assert arrays["x"].shape == (3000,) and arrays["loss_history"].shape == (26,)
     np.testing.assert_allclose(arrays["x_desired"], 3.0 * np.sin(arrays["t"]))
-    assert png_path.read_bytes()[:4] == b"\x89PNG"
+    png = png_path.read_bytes()
+    assert png[:4] == b"\x89PNG"
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    assert (width, height) == (1400, 1000)          # 7 x 5 in at 200 dpi: a page's width
     assert "stopped after 25 iterations" in capsys.readouterr().out
 
 

@@ -2,7 +2,9 @@
 and a report of which findings hold.
 
 Runs are stored under OUT/runs by a hash of their whole configuration, so an interrupted
-sweep resumes and a failed run is reported while the others go on.
+sweep resumes and a failed run is reported while the others go on. Progress (runs done of
+all, with an ETA) goes to stderr: a bar on a terminal, a line per run otherwise; the tables
+and the report's path go to stdout.
 """
 from __future__ import annotations
 
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
     runs_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cells, distinct = planned_runs(names, base, args.seeds)
-    failures = sweep(distinct, runs_dir, args.jobs, lambda line: print(line, flush=True))
+    failures = sweep(distinct, runs_dir, args.jobs, sys.stderr, bar=sys.stderr.isatty())
     outcome = SweepOutcome(cells, runs_dir, failures, time.perf_counter() - started)
     write_outputs(args.out, names, outcome, command_line(args))
     if failures:

@@ -94,8 +94,8 @@ def _print_summary(summary: dict, out) -> None:
 
 
 def _title(cfg: PidocConfig) -> str:
-    return (f"PIDOC: Lam={cfg.amplitude:g}, mu={cfg.mu:g}, I=({cfg.x0:g}, {cfg.v0:g}), "
-            f"lam={cfg.lam:g}, {cfg.layers}x{cfg.neurons}")
+    return (f"PIDOC: Lam = {cfg.amplitude:g}, mu = {cfg.mu:g}, I = ({cfg.x0:g}, {cfg.v0:g}), "
+            f"lam = {cfg.lam:g}, {cfg.layers} x {cfg.neurons} network")
 
 
 if __name__ == "__main__":

@@ -4,15 +4,17 @@ from __future__ import annotations
 import csv
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
 from pidoc_ros.core.metrics import paper_error_as_published
+from pidoc_ros.core.plant import paper_time_grid
 
-from .experiments import EXPERIMENTS, paper_tables
+from .experiments import EXPERIMENTS, paper_tables, row_label
 from .sweep import SweepOutcome, load_result, run_key
 
 COLUMNS = [
@@ -26,7 +28,24 @@ COLUMNS = [
 ]
 STOP_REASONS = {"CONVERGENCE: RELATIVE REDUCTION OF F <= FACTR*EPSMCH": "ftol",
                 "CONVERGENCE: NORM OF PROJECTED GRADIENT <= PGTOL": "gtol",
-                "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT": "max_iter"}
+                "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT": "max_iter",
+                "STOP: TOTAL NO. OF F,G EVALUATIONS EXCEEDS LIMIT": "max_fun"}
+LIMITS = {"max_iter", "max_fun"}     # stops that are L-BFGS-B's budget, not its convergence
+CUT_SHORT = "†"
+CUT_SHORT_NOTE = (f"{CUT_SHORT} marks a finding or a table row that rests on a run stopped by "
+                  "its iteration limit (`--max-iter`; L-BFGS-B's stop reason \"STOP: TOTAL NO. "
+                  "OF ITERATIONS REACHED LIMIT\", or its evaluation limit), not by L-BFGS-B's "
+                  "own convergence test: the network is not trained out, and the verdict may "
+                  "change with a larger `--max-iter` (the default is the paper's 2e5).")
+
+
+def stop_reasons(runs: list[dict]) -> list[str]:
+    """The runs' stop reasons, short (ftol, gtol, max_iter, max_fun) where there is a name."""
+    return sorted({STOP_REASONS.get(r["stop_reason"], r["stop_reason"]) for r in runs})
+
+
+def cut_short(runs: list[dict]) -> bool:
+    return not LIMITS.isdisjoint(stop_reasons(runs))
 
 
 def table_rows(name: str, results: dict[str, list[dict]], arrays: dict, paper: dict) -> list[dict]:
@@ -56,8 +75,7 @@ def table_rows(name: str, results: dict[str, list[dict]], arrays: dict, paper: d
 
     rows = []
     for row, entry in paper_rows.items():
-        reasons = sorted({STOP_REASONS.get(r["stop_reason"], r["stop_reason"])
-                          for r in results.get(row, [])})
+        reasons = stop_reasons(results.get(row, []))
         rows.append({
             "row": row, "paper |E|": entry["abs_mean_rel_error"],
             "our |E| as published": metric(row, "paper_error_as_published"),
@@ -82,10 +100,14 @@ def _cell(value, spec) -> str:
     return "nan" if value is None or math.isnan(value) else format(value, spec)
 
 
-def markdown_table(rows: list[dict]) -> str:
+def markdown_table(rows: list[dict], cut_short_rows: set[str] = frozenset()) -> str:
+    """The rows, with CUT_SHORT beside the label of each row in `cut_short_rows`."""
     names = [name for name, _ in COLUMNS]
     lines = ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
-    lines += ["| " + " | ".join(_cell(r[n], spec) for n, spec in COLUMNS) + " |" for r in rows]
+    for r in rows:
+        cells = [_cell(r[n], spec) for n, spec in COLUMNS]
+        cells[0] += f" {CUT_SHORT}" if r["row"] in cut_short_rows else ""
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -96,25 +118,46 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def plot_experiment(path: Path, name: str, arrays: dict, amplitudes: dict[str, float]) -> None:
-    """Per row: phase portrait (desired, controlled, free plant), x(t), x''(t), loss curve."""
-    from .plotting import draw_trajectory, new_figure
+def figure_title(name: str, marked: bool) -> str:
+    """The experiment's title, capitalised (its own capitals kept: "Lam"), and the paper's
+    figure; with the meaning of CUT_SHORT where a row label carries it."""
+    title, figure = EXPERIMENTS[name]["title"], EXPERIMENTS[name]["figure"]
+    note = f"\n{CUT_SHORT} stopped at the iteration limit" if marked else ""
+    return f"{title[0].upper()}{title[1:]} (the paper's {figure}){note}"
 
-    rows = [row for row in EXPERIMENTS[name]["rows"] if row in arrays]
-    fig = new_figure(3.4 * max(len(rows), 1), 12.5)
-    axes = fig.subplots(4, max(len(rows), 1), squeeze=False)
-    for column, row in enumerate(rows):
-        data = arrays[row]
-        draw_trajectory(axes[:, column], data["t"], [data["x"], data["x_dot"], data["x_ddot"]],
-                        data["x_free"], data["v_free"], amplitudes[row], data["loss_history"],
-                        label=row)
-    fig.suptitle(f"{name}: {EXPERIMENTS[name]['title']} (the paper's "
-                 f"{EXPERIMENTS[name]['figure']})")
-    fig.savefig(path, dpi=80)
+
+def plot_figures(figures: Path, name: str, results: dict[str, list[dict]], arrays: dict,
+                 amplitudes: dict[str, float]) -> list[str]:
+    """figures/NAME.png (per row its trajectories and loss) and NAME_summary.png (rmse_x / Lam
+    and the phase lag of every row); the files written."""
+    from .plotting import plot_experiment, plot_summary
+
+    rows = list(EXPERIMENTS[name]["rows"])
+    short = [cut_short(results.get(row, [])) for row in rows]
+    labels = [row_label(name, row) + (f" {CUT_SHORT}" if marked else "")
+              for row, marked in zip(rows, short)]
+    drawn = [(label, arrays[row], amplitudes[row]) for row, label in zip(rows, labels)
+             if row in arrays]
+    written = []
+    if drawn:
+        plot_experiment(figures / f"{name}.png", figure_title(name, any(short)), drawn)
+        written.append(f"{name}.png")
+    runs = [results.get(row, []) for row in rows]
+    if any(runs):
+        x_zero_score = float(np.sqrt(np.mean(np.sin(paper_time_grid()) ** 2)))
+        plot_summary(figures / f"{name}_summary.png", figure_title(name, False),
+                     [row_label(name, row) for row in rows],
+                     [[r["metrics"]["rmse_x"] / r["config"]["amplitude"] for r in row_runs]
+                      for row_runs in runs],
+                     [[r["metrics"]["phase_lag_s"] for r in row_runs] for row_runs in runs],
+                     short, x_zero_score)
+        written.append(f"{name}_summary.png")
+    return written
 
 
 class Finding(NamedTuple):
-    """One of PAPER.md's qualitative claims, as REPORT.md states it against our runs."""
+    """One of the paper's qualitative claims (docs/paper_results.md), as REPORT.md states it
+    against our runs."""
     claim: str
     verdict: str
     evidence: str
@@ -142,12 +185,23 @@ def _relative_spread(by_row: dict[str, float]) -> float:
 
 @dataclass(frozen=True)
 class Claim(ABC):
-    """A claim of PAPER.md. A subclass's docstring is the claim's sentence, in which `{field}`
-    stands for that instance's field; its fields are the thresholds the claim is judged by."""
+    """A claim of the paper (docs/paper_results.md). A subclass's docstring is the claim's
+    sentence, in which `{field}` stands for that instance's field; its fields are the
+    thresholds the claim is judged by, its ROWS the rows it is judged on."""
+
+    ROWS: ClassVar[dict[str, tuple[str, ...] | None]] = {}     # experiment -> rows, None: all
 
     @property
     def sentence(self) -> str:
         return " ".join(type(self).__doc__.split()).format(**asdict(self))
+
+    def judged_on(self) -> dict[str, tuple[str, ...] | None]:
+        return self.ROWS
+
+    def rests_on_cut_short_runs(self, results: dict) -> bool:
+        """Whether a run this claim is judged on stopped at its iteration limit."""
+        return any(cut_short(runs) for name, rows in self.judged_on().items()
+                   for row, runs in results.get(name, {}).items() if rows is None or row in rows)
 
     @abstractmethod
     def check(self, results: dict, arrays: dict, tables: dict) -> Finding | None:
@@ -158,6 +212,7 @@ class Claim(ABC):
 class BenchmarkCircle(Claim):
     """The benchmark's controlled phase portrait converges to the circle of radius Lam, with a
     phase lag and a noisy x''."""
+    ROWS = {"amplitude": ("2",)}
     radius_tolerance: float = 0.2
     min_lag_s: float = 0.1
 
@@ -177,12 +232,13 @@ class BenchmarkCircle(Claim):
             f"portrait hides: the period is {m['period_s']:.3f} s, not 2 pi = 6.283 s (the free "
             f"plant's is ~6.66 s), so the trajectory drifts against 2 sin t and its rmse_x "
             f"{m['rmse_x']:.3f} is no better than x = 0 would score (2 / sqrt 2 = 1.414).",
-            "figures/amplitude.png, column 2")
+            "figures/amplitude.png, row Lam = 2")
 
 
 @dataclass(frozen=True)
 class MismatchGrowsWithLam(Claim):
     """A higher Lam gives a larger mismatch."""
+    ROWS = {"amplitude": None}
     tolerated_dips: int = 1     # steps of Lam where rmse_x falls, still "partly" reproduced
 
     def check(self, results: dict, arrays: dict, tables: dict) -> Finding | None:
@@ -203,6 +259,7 @@ class MismatchGrowsWithLam(Claim):
 @dataclass(frozen=True)
 class FarStartsSettle(Claim):
     """Far initial points disturb the start only."""
+    ROWS = {"initial": None}
     settled_within: float = 0.2     # mean |radius - Lam| after the first third
     near_start: str = "(1,0)"       # the benchmark's own start, not a far one: exempt
 
@@ -226,6 +283,7 @@ class FarStartsSettle(Claim):
 @dataclass(frozen=True)
 class HigherMuDegrades(Claim):
     """A higher mu degrades control ("vortex" lobes near x ~ 1.2 for mu = 5)."""
+    ROWS = {"mu": None}
     lowest_mu: str = "1"
     highest_mu: str = "9"
 
@@ -252,6 +310,9 @@ class StructureMattersLittle(Claim):
     spread_limit: float = 0.15      # of radius and rmse_x, relative to their medians
     agree_within: float = 0.05      # of the median radius: a row that agrees with the rest
 
+    def judged_on(self) -> dict[str, tuple[str, ...] | None]:
+        return {self.experiment: None}
+
     def check(self, results: dict, arrays: dict, tables: dict) -> Finding | None:
         if self.experiment not in results:
             return None
@@ -272,6 +333,7 @@ class StructureMattersLittle(Claim):
 @dataclass(frozen=True)
 class LargeLambdaCollapses(Claim):
     """lam = 1e3 and inf collapse the trajectory to ~1e-4."""
+    ROWS = {"lambda": ("1e3", "inf")}
     collapsed_below: float = 1e-3
     partly_below: float = 0.1
 
@@ -291,6 +353,7 @@ class LargeLambdaCollapses(Claim):
 @dataclass(frozen=True)
 class ZeroLambdaFitsData(Claim):
     """lam = 0 is plain curve fitting of the (scaled) plant data."""
+    ROWS = {"lambda": ("0",)}
     fit_below: float = 0.05     # rms of x - (Lam / 2) x_data, where Lam / 2 = 1
 
     def check(self, results: dict, arrays: dict, tables: dict) -> Finding | None:
@@ -299,12 +362,14 @@ class ZeroLambdaFitsData(Claim):
         data = arrays["lambda"]["0"]
         fit = float(np.sqrt(np.mean((data["x"] - data["x_data"]) ** 2)))
         return Finding(self.sentence, _verdict(fit < self.fit_below),
-                       f"rms of x - (Lam / 2) x_data = {fit:.4f}.", "figures/lambda.png, column 0")
+                       f"rms of x - (Lam / 2) x_data = {fit:.4f}.",
+                       "figures/lambda.png, row lam = 0")
 
 
 @dataclass(frozen=True)
 class PrintedErrorsMatch(Claim):
     """The printed errors |E| ~ 2.2e-4 (the paper's measure of control quality)."""
+    ROWS = {name: None for name in EXPERIMENTS}
     within: float = 0.2             # of the paper's |E|: a row that matches it
     reproduced_share: float = 0.8   # of the rows, matching for "reproduced"
     partly_share: float = 0.5       # of the rows, matching for "partly reproduced"
@@ -333,10 +398,17 @@ CLAIMS: tuple[Claim, ...] = (
 )
 
 
+def judged(results: dict, arrays: dict, tables: dict) -> Iterator[tuple[Claim, Finding]]:
+    """Each claim in CLAIMS whose experiment was run, with its finding."""
+    for claim in CLAIMS:
+        finding = claim.check(results, arrays, tables)
+        if finding is not None:
+            yield claim, finding
+
+
 def findings(results: dict, arrays: dict, tables: dict) -> list[Finding]:
-    """PAPER.md's qualitative findings, one per claim in CLAIMS whose experiment was run."""
-    judged = (claim.check(results, arrays, tables) for claim in CLAIMS)
-    return [finding for finding in judged if finding is not None]
+    """The paper's qualitative findings (docs/paper_results.md) on our runs."""
+    return [finding for _, finding in judged(results, arrays, tables)]
 
 
 def differences(tables: dict[str, list[dict]]) -> list[str]:
@@ -354,9 +426,9 @@ def differences(tables: dict[str, list[dict]]) -> list[str]:
                  "with the network's size, as arithmetic says it must; the paper's values (6.99 "
                  "for 9x30 but 5.45 for 15x30) carry its platform's noise.")
     items.append("The printed |E| of the initial-position, mu = 5 structure and lam tables were "
-                 "computed against Lam cos t, the others against Lam sin t (PAPER.md); the "
-                 "column \"our |E|, paper's x_ref\" uses the same reference per table, the column "
-                 "beside it Lam sin t everywhere.")
+                 "computed against Lam cos t, the others against Lam sin t "
+                 "(docs/paper_results.md); the column \"our |E|, paper's x_ref\" uses the same "
+                 "reference per table, the column beside it Lam sin t everywhere.")
     if "lambda" in tables:
         lam1 = next((r for r in tables["lambda"] if r["row"] == "1"), None)
         if lam1 is not None:
@@ -398,23 +470,34 @@ def load_runs(outcome: SweepOutcome) -> StoredRuns:
     return stored
 
 
+def cut_short_rows(results: dict[str, list[dict]]) -> set[str]:
+    """The rows of one experiment with a run stopped at its iteration limit."""
+    return {row for row, runs in results.items() if cut_short(runs)}
+
+
 def write_tables(out: Path, names: list[str], stored: StoredRuns) -> dict[str, list[dict]]:
-    """tables/NAME.md and .csv, figures/NAME.png; the rows by experiment."""
+    """tables/NAME.md and .csv; the rows by experiment."""
     paper = paper_tables()
     (out / "tables").mkdir(exist_ok=True)
-    (out / "figures").mkdir(exist_ok=True)
     tables = {}
     for name in names:
-        arrays = stored.arrays.get(name, {})
-        rows = tables[name] = table_rows(name, stored.results[name], arrays, paper)
-        text = markdown_table(rows)
-        (out / "tables" / f"{name}.md").write_text(text)
+        rows = tables[name] = table_rows(name, stored.results[name], stored.arrays.get(name, {}),
+                                         paper)
+        marked = cut_short_rows(stored.results[name])
+        text = markdown_table(rows, marked)
+        (out / "tables" / f"{name}.md").write_text(text + (f"\n{CUT_SHORT_NOTE}\n" if marked
+                                                           else ""))
         write_csv(out / "tables" / f"{name}.csv", rows)
         print(f"\n{name}: {EXPERIMENTS[name]['title']}\n{text}", flush=True)
-        if arrays:
-            plot_experiment(out / "figures" / f"{name}.png", name, arrays,
-                            stored.amplitudes[name])
     return tables
+
+
+def write_figures(out: Path, names: list[str], stored: StoredRuns) -> dict[str, list[str]]:
+    """figures/NAME.png and NAME_summary.png; the files written, by experiment."""
+    (out / "figures").mkdir(exist_ok=True)
+    return {name: plot_figures(out / "figures", name, stored.results[name],
+                               stored.arrays.get(name, {}), stored.amplitudes.get(name, {}))
+            for name in names}
 
 
 def report_header(command: str, outcome: SweepOutcome, stored: StoredRuns) -> list[str]:
@@ -433,19 +516,42 @@ def report_header(command: str, outcome: SweepOutcome, stored: StoredRuns) -> li
     ]
 
 
+FIGURE_CAPTIONS = {
+    ".png": "per row the phase portrait, x(t) and x''(t) (desired x_D, free plant, "
+            "controlled) and the training loss",
+    "_summary.png": "per row rmse_x / Lam and the phase lag (median over seeds)",
+}
+
+
+def figure_list(names: list[str], figures: dict[str, list[str]]) -> list[str]:
+    lines = []
+    for name in names:
+        for file in figures[name]:
+            caption = FIGURE_CAPTIONS[file.removeprefix(name)]
+            lines.append(f"- `figures/{file}`: {EXPERIMENTS[name]['title']}; {caption}.")
+    return lines
+
+
 def write_outputs(out: Path, names: list[str], outcome: SweepOutcome, command: str) -> None:
     """Tables, figures and REPORT.md for the experiments `names` of a finished sweep."""
     stored = load_runs(outcome)
     tables = write_tables(out, names, stored)
-    lines = report_header(command, outcome, stored) + ["## Findings", ""]
-    for claim, verdict, evidence, figure in findings(stored.results, stored.arrays, tables):
-        lines += [f"### {claim}", "", f"**{verdict}.** {evidence} ({figure})", ""]
+    figures = write_figures(out, names, stored)
+    marked = any(cut_short_rows(stored.results[name]) for name in names)
+    note = [CUT_SHORT_NOTE, ""] if marked else []
+    lines = report_header(command, outcome, stored) + note + ["## Findings", ""]
+    for claim, (sentence, verdict, evidence, figure) in judged(stored.results, stored.arrays,
+                                                                 tables):
+        mark = f" {CUT_SHORT}" if claim.rests_on_cut_short_runs(stored.results) else ""
+        lines += [f"### {sentence}", "", f"**{verdict}.**{mark} {evidence} ({figure})", ""]
     lines += ["## Where our figures differ from the paper's, and why", ""] + [
         f"- {item}" for item in differences(tables)] + [""]
-    lines += ["## Tables", ""]
+    lines += ["## Figures", ""] + figure_list(names, figures) + [""]
+    lines += ["## Tables", ""] + note
     for name in names:
-        lines += [f"### {name}: {EXPERIMENTS[name]['title']}", "", markdown_table(tables[name]),
-                  f"![{name}](figures/{name}.png)", ""]
+        lines += [f"### {name}: {EXPERIMENTS[name]['title']}", "",
+                  markdown_table(tables[name], cut_short_rows(stored.results[name]))]
+        lines += [f"![{file}](figures/{file})" for file in figures[name]] + [""]
     if outcome.failures:
         lines += ["## Failed runs", ""] + [f"- {key}: {why}"
                                            for key, why in outcome.failures.items()]

@@ -2,18 +2,20 @@
 
 Each run writes its result JSON and arrays (the `pidoc-train` formats) under OUT/runs, named
 by a hash of its whole configuration: a run already there is not recomputed, so an
-interrupted sweep resumes, and a failed run is reported while the others go on.
+interrupted sweep resumes, and a failed run is reported while the others go on. Progress
+counts runs done of all distinct runs, the ones found done included, with an ETA from the
+runs trained in this invocation.
 """
 from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Callable
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, TextIO
 
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.files import from_json, write_whole
@@ -74,30 +76,85 @@ def planned_runs(names: list[str], base: PidocConfig,
     return cells, distinct
 
 
-def sweep(distinct: dict[str, PidocConfig], runs_dir: Path, jobs: int,
-          log: Callable[[str], None]) -> dict[str, str]:
-    """Run what is missing, largest networks first; the failures by run key."""
+def duration_text(seconds: float) -> str:
+    """A human's rounding: "40 s", "4 min", "1.5 h"."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
+
+
+class SweepProgress:
+    """Runs done / total, with an ETA from the mean wall time per run trained so far in this
+    invocation (runs found done count as done at once, and not towards the rate): a tqdm bar
+    on a terminal, otherwise one line per run, "run 3/24 done: <what> in 12.3 s; ETA 4 min"."""
+
+    def __init__(self, total: int, already_done: int, stream: TextIO, bar: bool):
+        self.total, self.done, self.trained = total, already_done, 0
+        self._stream = stream
+        self._started = time.perf_counter()
+        self._bar = None
+        if bar:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, initial=already_done, unit="run", file=stream,
+                             smoothing=0.0, dynamic_ncols=True)
+
+    def note(self, line: str) -> None:
+        if self._bar is not None:
+            self._bar.write(line, file=self._stream)
+        else:
+            print(line, file=self._stream, flush=True)
+
+    def run_finished(self, verb: str, what: str) -> None:
+        self.done += 1
+        self.trained += 1
+        if self._bar is not None:
+            self._bar.update()
+            self._bar.write(f"{verb}: {what}", file=self._stream)
+            return
+        rate = (time.perf_counter() - self._started) / self.trained
+        self.note(f"run {self.done}/{self.total} {verb}: {what}; ETA "
+                  f"{duration_text(rate * (self.total - self.done))}")
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def run_label(key: str, cfg: PidocConfig) -> str:
+    return (f"{cfg.layers}x{cfg.neurons} Lam={cfg.amplitude:g} mu={cfg.mu:g} "
+            f"I=({cfg.x0:g},{cfg.v0:g}) lam={cfg.lam:g} seed={cfg.seed} [{key}]")
+
+
+def sweep(distinct: dict[str, PidocConfig], runs_dir: Path, jobs: int, stream: TextIO,
+          bar: bool = False) -> dict[str, str]:
+    """Run what is missing, largest networks first, with progress on `stream` (a tqdm bar
+    where `bar`); the failures by run key."""
     todo = {key: cfg for key, cfg in distinct.items() if load_result(runs_dir, cfg) is None}
-    log(f"{len(distinct)} distinct runs, {len(distinct) - len(todo)} already done, "
-        f"{len(todo)} to run on {jobs} process(es)")
+    progress = SweepProgress(len(distinct), len(distinct) - len(todo), stream, bar and bool(todo))
+    progress.note(f"{len(distinct)} distinct runs, {len(distinct) - len(todo)} already done, "
+                  f"{len(todo)} to run on {jobs} process(es)")
+    try:
+        return _train(todo, runs_dir, jobs, progress) if todo else {}
+    finally:
+        progress.close()
+
+
+def _train(todo: dict[str, PidocConfig], runs_dir: Path, jobs: int,
+           progress: SweepProgress) -> dict[str, str]:
     failures: dict[str, str] = {}
-    if not todo:
-        return failures
     order = sorted(todo, key=lambda k: -todo[k].layers * todo[k].neurons ** 2)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(execute, todo[key].to_dict(), str(runs_dir)): key for key in order}
-        for done, future in enumerate(as_completed(futures), start=1):
+        for future in as_completed(futures):
             key = futures[future]
-            cfg = todo[key]
-            label = (f"{cfg.layers}x{cfg.neurons} Lam={cfg.amplitude:g} mu={cfg.mu:g} "
-                     f"I=({cfg.x0:g},{cfg.v0:g}) lam={cfg.lam:g} seed={cfg.seed}")
             try:
                 result = future.result()
             except Exception as error:           # a failed run must not stop the sweep
                 failures[key] = f"{type(error).__name__}: {error}"
-                log(f"[{done}/{len(todo)}] {label}: FAILED ({failures[key]})")
+                progress.run_finished("FAILED", f"{run_label(key, todo[key])}: {failures[key]}")
                 continue
-            log(f"[{done}/{len(todo)}] {label}: {result['iterations']} iterations, "
-                f"{result['train_time_s']:.1f} s, {result['stop_reason']}")
+            progress.run_finished("done", f"{run_label(key, todo[key])} in "
+                                          f"{result['train_time_s']:.1f} s, "
+                                          f"{result['iterations']} iterations, "
+                                          f"{result['stop_reason']}")
     return failures
-
