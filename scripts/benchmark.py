@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
-"""Our PIDOC trainer against the textbook PyTorch peer, side by side in one run.
+"""Our PIDOC trainer against a textbook PyTorch implementation, side by side in one run.
 
-Two measurements, each alternating the two implementations so that machine noise falls on
-both alike:
+The peer is scripts/textbook_pidoc.py (nested autograd, the way a user writes PIDOC from the
+paper) unless `--peer` names another script with its interface: `make_mlp(widths, t_min,
+t_max)`, `loss_terms(model, t, x_train, settings, reduction)` (settings.Lam, settings.x0),
+`total_loss(terms, lam)`, and a command line that takes `--threads N --bench-evals 0 --json
+FILE` and writes pidoc-train's result format (the keys read below). Two measurements, each
+alternating the two implementations so that machine noise falls on both alike:
   1. one loss+gradient evaluation as L-BFGS-B sees it (flat float64 vector in, loss and
      gradient out), on the benchmark at the seeded initial weights, in this process;
   2. whole training runs on the benchmark, each in a fresh process, with their figures.
 
-    scripts/benchmark.py --peer ../shared/peers/textbook_pidoc.py --end-to-end 3
+    scripts/benchmark.py --end-to-end 3
 """
 from __future__ import annotations
 
@@ -27,7 +31,7 @@ import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_PEER = ROOT.parent / "shared" / "peers" / "textbook_pidoc.py"
+DEFAULT_PEER = ROOT / "scripts" / "textbook_pidoc.py"
 
 
 def load_peer(path: Path):
@@ -38,9 +42,11 @@ def load_peer(path: Path):
 
 
 def peer_evaluation(peer):
-    """The peer's L-BFGS-B objective (its `fun`), on the benchmark at its initial weights."""
+    """The peer's L-BFGS-B objective, on the benchmark's data at its initial weights."""
+    from pidoc_ros.core.plant import simulate
+
     torch.manual_seed(0)
-    t_np, x_np, _ = peer.vdp_data(1.0, 1.0, 0.0)
+    t_np, x_np, _ = simulate(1.0, 1.0, 0.0)
     t = torch.tensor(t_np[:, None], dtype=torch.float32, requires_grad=True)
     x_train = torch.tensor(x_np[:, None], dtype=torch.float32)
     model = peer.make_mlp([1] + [30] * 6 + [1], t_np.min(), t_np.max())
@@ -90,10 +96,11 @@ def training_run(command: list[str], json_path: Path) -> dict:
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - start
     result = json.loads(json_path.read_text())
-    if "metrics" in result:                       # ours: the result format of pidoc-train
+    if "metrics" in result:                       # pidoc-train's result format (ours and
+                                                  # scripts/textbook_pidoc.py)
         figures = (result["final_loss"], result["metrics"]["radius_mean"],
                    result["metrics"]["rmse_x"], result["evaluations"], result["train_time_s"])
-    else:                                         # the peer's own format
+    else:                                         # the format of the project's first peer
         figures = (result["final"]["loss"], result["quality"]["mean_radius_last_2_3"],
                    result["quality"]["rmse_vs_desired"], result["function_evaluations"],
                    result["wall_s"])
@@ -143,7 +150,8 @@ def plot(path: Path, evaluation: dict, runs: dict) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--peer", type=Path, default=DEFAULT_PEER, help="the peer's script")
+    parser.add_argument("--peer", type=Path, default=DEFAULT_PEER,
+                        help="the peer's script (default: scripts/textbook_pidoc.py)")
     parser.add_argument("--threads", type=int, default=os.cpu_count(),
                         help="torch threads, both")
     parser.add_argument("--rounds", type=int, default=6,
@@ -156,6 +164,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if not args.peer.is_file():
         parser.error(f"no peer script at {args.peer} (give its path with --peer)")
+    from pidoc_ros.core.files import why_unwritable
+
+    for option, path in (("--plot", args.plot), ("--json", args.json)):
+        problem = None if path is None else why_unwritable(path, "file")
+        if problem is not None:
+            parser.error(f"{option} {path}: {problem}")
 
     torch.set_num_threads(args.threads)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

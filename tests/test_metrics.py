@@ -48,7 +48,7 @@ def test_zero_trajectory_scores():
     assert metrics["rmse_x"] == pytest.approx(amplitude / math.sqrt(2), rel=1e-3)
     assert math.isnan(metrics["rmse_xddot"]) and math.isnan(metrics["period_s"])
     assert metrics["amplitude"] == 0.0 and metrics["radius_mean"] == 0.0
-    # the paper's printed figure, as PAPER.md says: x = 0 scores 2.13e-4
+    # the paper's printed figure, as docs/paper_results.md says: x = 0 scores 2.13e-4
     assert metrics["paper_error_as_published"] == pytest.approx(2.13e-4, abs=0.01e-4)
 
 

@@ -1,4 +1,4 @@
-"""How well a trajectory follows x_D = Lam sin t, by the figures DESIGN.md defines.
+"""How well a trajectory follows x_D = Lam sin t, by the figures that docs/graph.md defines.
 
 `paper_error_as_published` and `abs_mean_rel_error` are the paper's |E| (the latter as
 written, the former as its printed values were really computed); neither says much about
