@@ -1,6 +1,9 @@
 import math
+import subprocess
+import sys
 
 import pytest
+import torch
 
 from pidoc_ros.core.config import MACHINE_EPSILON, SETTINGS, ConfigError, PidocConfig
 from pidoc_ros.core.settings import Setting
@@ -29,11 +32,36 @@ def test_defaults_are_the_benchmark_and_the_reference_optimiser():
     ({"max_iter": 0}, "max_iter must be an integer >= 1 (got 0)"),
     ({"noise": -0.1}, "noise must be a finite number >= 0 (got -0.1)"),
     ({"adam_step": 1}, "adam_step must be true or false (got 1)"),
+    ({"device": "gpu"}, "device must be one of cpu, cuda, auto (got 'gpu')"),
 ])
 def test_invalid_settings_are_refused_with_the_rule(changes, message):
     with pytest.raises(ConfigError) as error:
         PidocConfig(**changes)
     assert str(error.value) == message
+
+
+def test_auto_is_resolved_to_the_device_that_will_run_it():
+    cfg = PidocConfig(device="auto")
+    assert cfg.device == ("cuda" if torch.cuda.is_available() else "cpu")
+    assert cfg.to_dict()["device"] == cfg.device == cfg.replace(seed=1).device
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here: cuda is accepted")
+def test_cuda_without_one_is_refused_before_anything_trains_with_what_to_do():
+    with pytest.raises(ConfigError) as error:
+        PidocConfig(device="cuda")
+    assert str(error.value).startswith(
+        "device: cuda was asked for but torch.cuda.is_available() is False (this torch build: "
+        f"{torch.__version__}; ")
+    if torch.version.cuda is None:
+        assert str(error.value).endswith("; install the CUDA build, README)")
+
+
+def test_a_cpu_configuration_does_not_load_torch():
+    """pidoc-train checks its flags before the seconds that loading torch takes."""
+    check = ("import sys; from pidoc_ros.core.config import PidocConfig; PidocConfig(); "
+             "sys.exit('torch' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", check], timeout=60).returncode == 0
 
 
 def test_lam_zero_and_inf_are_valid():

@@ -8,17 +8,30 @@ import torch
 from pidoc_ros.core import kernels
 from pidoc_ros.core.network import TrajectoryNet
 
+NEEDS_CUDA = pytest.mark.skipif(not torch.cuda.is_available(),
+                                reason="no CUDA device on this machine")
+
 
 def fused_available():
     if kernels._library() is None:
         pytest.skip("no C compiler for the network kernel")
 
 
+@pytest.fixture
+def tensor_operations(monkeypatch):
+    """PIDOC_KERNELS=torch, as a user sets it: the CPU runs the tensor operations."""
+    monkeypatch.setenv("PIDOC_KERNELS", "torch")
+    kernels._library.cache_clear()
+    assert kernels.path(torch.float64) == "torch"
+    yield
+    kernels._library.cache_clear()
+
+
 @pytest.fixture(params=["kernel", "tensor"])
 def network_path(request, monkeypatch):
     """The test runs on the C kernel (and checks that it did) and on tensor operations."""
     if request.param == "tensor":
-        monkeypatch.setattr(kernels, "usable", lambda tensor: False)
+        request.getfixturevalue("tensor_operations")
         yield request.param
         return
     fused_available()
@@ -74,7 +87,7 @@ def weighted_square_grad(net, theta, t, fn=None):
     """The gradient of a loss on all three of (x, x', x'')."""
     fn = fn or (lambda p: net(p, net.input_streams(t)))
     weights = torch.randn(3, t.numel(), dtype=torch.float64,
-                          generator=torch.Generator().manual_seed(1))
+                          generator=torch.Generator().manual_seed(1)).to(theta.device)
     params = theta.clone().requires_grad_(True)
     (grad,) = torch.autograd.grad((weights * fn(params) ** 2).sum(), params)
     return grad
@@ -134,14 +147,21 @@ def test_initialisation_is_seeded_truncated_xavier_with_zero_biases():
             assert weight.std().item() == pytest.approx(0.88 * std, rel=0.1)
 
 
-def test_the_kernel_and_tensor_operations_give_the_same_network_and_gradient(monkeypatch):
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=NEEDS_CUDA)])
+def test_the_kernel_and_tensor_operations_give_the_same_network_and_gradient(device, request):
     fused_available()
     net, theta = perturbed_net(6, 30, seed=2)
     t = torch.linspace(0.0, 30.0, 500, dtype=torch.float64)
     fused = net(theta, net.input_streams(t)), weighted_square_grad(net, theta, t)
-    monkeypatch.setattr(kernels, "usable", lambda tensor: False)
-    tensor_ops = net(theta, net.input_streams(t)), weighted_square_grad(net, theta, t)
+    if device == "cpu":                   # on a GPU the tensor operations are the only path
+        request.getfixturevalue("tensor_operations")
+    there = TrajectoryNet(6, 30, 0.0, 30.0, "float64", device)
+    assert there.kernel == "torch"
+    theta = theta.to(device)
+    tensor_ops = there(theta, there.input_streams(t)), weighted_square_grad(there, theta, t)
     for ours, theirs in zip(fused, tensor_ops):
+        assert theirs.device.type == device
+        theirs = theirs.cpu()
         assert torch.max(torch.abs(ours - theirs)) < 1e-12 * max(1.0, theirs.abs().max().item())
 
 
@@ -196,6 +216,7 @@ def test_a_kernel_call_that_breaks_the_c_contract_raises_instead_of_crashing(cha
 
 def test_which_path_ran_is_known_and_the_fallback_says_why(monkeypatch, caplog, tmp_path):
     assert TrajectoryNet(1, 4, 0.0, 1.0).kernel == ("c" if kernels._library() else "torch")
+    assert TrajectoryNet(1, 4, 0.0, 1.0, device="cuda").kernel == "torch"
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     kernels._library.cache_clear()

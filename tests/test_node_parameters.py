@@ -4,15 +4,20 @@ import math
 
 import pytest
 import rclpy
+import torch
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from pidoc_ros.ros.controller_node import VdpController
 from pidoc_ros.ros.monitor_node import PidocMonitor
-from pidoc_ros.ros.pidoc_node import PidocNode
+from pidoc_ros.ros.parameters import parameter_values
+from pidoc_ros.ros.pidoc_node import PidocNode, training_config
 from pidoc_ros.ros.runner import StartupError
 from sim_node.node import VdpSim
+
+WITHOUT_CUDA = pytest.mark.skipif(torch.cuda.is_available(),
+                                  reason="CUDA is available here: cuda is accepted")
 
 NODES = {"vdp_sim": VdpSim, "pidoc": PidocNode, "pidoc_monitor": PidocMonitor,
          "vdp_controller": VdpController}
@@ -57,6 +62,9 @@ def make_node(context):
                                             "feedback_linearization (got 'bang_bang')"),
     ("vdp_controller", {"kp": -1.0}, "kp out of range"),
     ("vdp_sim", {"lockstep_timeout": 0.0}, "lockstep_timeout: must be a finite number > 0"),
+    ("pidoc", {"device": "gpu"}, "device: must be one of cpu, cuda, auto (got 'gpu')"),
+    pytest.param("pidoc", {"device": "cuda"}, "device: cuda was asked for but "
+                 "torch.cuda.is_available() is False", marks=WITHOUT_CUDA),
 ])
 def test_invalid_values_are_refused_at_start_up_with_the_rule(make_node, node, overrides,
                                                                 reason):
@@ -79,6 +87,7 @@ def test_an_unusable_output_directory_is_a_start_up_error(make_node, tmp_path):
     ("pidoc", "lam", math.nan, "out of range"),
     ("pidoc", "amplitude", 0.0, "amplitude: must be a finite number > 0 (got 0.0)"),
     ("pidoc", "threads", 4, "read-only"),
+    ("pidoc", "device", "auto", "read-only"),
     ("pidoc", "layers", 2.5, "type"),
     ("vdp_sim", "mu", -0.5, "out of range"),
     ("vdp_sim", "mu", math.nan, "out of range"),
@@ -136,3 +145,12 @@ def test_descriptors_carry_the_meaning_the_rule_and_the_range(make_node):
     assert window.integer_range[0].from_value == 2
     (threads,) = pidoc.describe_parameters(["threads"])
     assert threads.read_only
+    (device,) = pidoc.describe_parameters(["device"])
+    assert device.read_only and device.additional_constraints == "must be one of cpu, cuda, auto"
+
+
+def test_device_auto_stays_auto_and_trains_where_torch_can(make_node):
+    pidoc = make_node("pidoc", device="auto")
+    assert pidoc.get_parameter("device").value == "auto"
+    cfg = training_config(parameter_values(pidoc, pidoc.PARAMETERS))
+    assert cfg.device == ("cuda" if torch.cuda.is_available() else "cpu")

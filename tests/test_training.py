@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from pidoc_ros.core import kernels
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.core.training import PidocProblem, TrainingDiverged, train
@@ -105,3 +106,33 @@ def test_float64_training_runs():
     result = train(small_problem(dtype="float64", max_iter=30))
     assert result.theta.dtype == torch.float64
     assert result.final_loss < result.loss_history[0]
+
+
+def test_the_result_says_which_device_and_path_computed_it():
+    result = train(small_problem(max_iter=3))
+    assert (result.device, result.kernel) == ("cpu", kernels.path(torch.float32, "cpu"))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here: auto is cuda")
+def test_auto_trains_on_the_cpu_here_exactly_as_cpu_does():
+    auto = train(small_problem(max_iter=60, seed=3, device="auto"))
+    cpu = train(small_problem(max_iter=60, seed=3, device="cpu"))
+    assert auto.device == "cpu" and auto.kernel == cpu.kernel
+    np.testing.assert_array_equal(auto.loss_history, cpu.loss_history)
+    assert torch.equal(auto.theta, cpu.theta)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+def test_training_on_cuda_starts_where_the_cpu_does_and_learns():
+    on_gpu, on_cpu = (small_problem(dtype="float64", max_iter=30, device=device)
+                      for device in ("cuda", "cpu"))
+    theta0 = on_cpu.net.initial_parameters(0).numpy()
+    (gpu_loss, gpu_grad), (cpu_loss, cpu_grad) = (problem.loss_and_grad(theta0)
+                                                  for problem in (on_gpu, on_cpu))
+    assert isinstance(gpu_grad, np.ndarray) and gpu_grad.dtype == np.float64
+    assert gpu_loss == pytest.approx(cpu_loss, rel=1e-10)
+    np.testing.assert_allclose(gpu_grad, cpu_grad, rtol=0, atol=1e-10 * np.abs(cpu_grad).max())
+    result = train(on_gpu)
+    assert (result.device, result.kernel) == ("cuda", "torch")
+    assert result.theta.device.type == "cpu" and result.final_loss < result.loss_history[0]
+    assert on_gpu.trajectory(result.theta).shape == (3, on_gpu.t.size)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from pidoc_ros.core.files import to_json, write_whole
 
-from .demo import BAG, print_recording
 from .episodes import Episode, LoopSpec, run_loop
+from .processes import BAG, print_recording
 from .progress import TrainingProgress
 from .text import cell
 

@@ -24,9 +24,11 @@ from pidoc_ros.ros import tables
 from .episodes import LoopSpec
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import (
+    BAG,
     Child,
     graph_environment,
     node_child,
+    print_recording,
     recorder_child,
     start,
     status_values,
@@ -39,7 +41,6 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 TURN_S = 0.2
 HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
 PAPER_DT = 30.0 / 2999.0            # 3000 samples on the paper's linspace(0, 30, 3000)
-BAG = "bag"                         # the recording of the run, in the output directory
 
 
 @dataclass
@@ -54,7 +55,7 @@ class Observed:
 DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
 DEMO_PIDOC = ("amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
               "reduction", "data_scale", "desired_loss", "dtype", "seed", "warm_start",
-              "threads")
+              "threads", "device")
 DEMO_DEFAULTS = {
     "dt": PAPER_DT,                 # the first window is the paper's grid
     "real_time_factor": 3.0,        # a window fills in 10 s, about as long as it trains
@@ -211,10 +212,12 @@ class Follower:
 
 def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Callable[[], bool],
            follower: Follower | None = None,
-           each_turn: Callable[[], None] = lambda: None) -> tuple[Observed, str]:
-    """Listen on /diagnostics until the windows are done, a node dies, the time is up or the
-    user stops (`each_turn` runs between turns), then stop the nodes while still listening,
-    for their final counts; what was seen and how it ended. Imports rclpy only now: the
+           each_turn: Callable[[], None] = lambda: None,
+           recorder: Child | None = None) -> tuple[Observed, str]:
+    """Listen on /diagnostics until the windows are done, a node (or the recorder) dies, the
+    time is up or the user stops (`each_turn` runs between turns), then stop the nodes while
+    still listening, for their final counts, and the recorder after them; what was seen and
+    how it ended. Imports rclpy only now: the
     children were forked while this process had no threads (a forked child of a threaded
     process may deadlock before exec)."""
     import rclpy
@@ -233,13 +236,15 @@ def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Calla
     spinner = executor()
     spinner.add_node(node)
 
+    watched = kids + ([recorder] if recorder is not None else [])
+
     def turn() -> None:
         spinner.spin_once(timeout_sec=TURN_S)
         each_turn()
-        for child in kids:
+        for child in watched:
             child.sample_memory()
     try:
-        outcome = _wait_for_windows(args, kids, turn, follower, stop)
+        outcome = _wait_for_windows(args, watched, turn, follower, stop)
         if outcome == "done":
             # A short run can end before discovery has matched this process with the sim
             # (seconds, on a loaded machine); its last status would then reach nobody.
@@ -248,6 +253,7 @@ def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Calla
                 turn()
     finally:
         stop_all(kids, while_waiting=lambda: spinner.spin_once(timeout_sec=0.05))
+        stop_all([recorder] if recorder is not None else [])
         retire(spinner, node)
     return follower.seen, outcome
 
@@ -359,7 +365,7 @@ def main(argv=None) -> int:
         start(recorder, env)            # first, and the nodes wait for it: it misses nothing
         for child in kids:
             start(child, env)
-        seen, outcome = follow(args, kids, domain, lambda: bool(stopping))
+        seen, outcome = follow(args, kids, domain, lambda: bool(stopping), recorder=recorder)
     finally:
         stop_all(kids)
         stop_all([recorder])            # last, once the nodes' final statuses are out
@@ -376,13 +382,6 @@ def main(argv=None) -> int:
     if stopping:
         return EXIT_INTERRUPTED
     return EXIT_OK if outcome == "done" and all(c == 0 for c in codes.values()) else EXIT_FAILED
-
-
-def print_recording(bag: Path, recorder: Child) -> None:
-    # rclpy, which record imports, only once the children are forked
-    from .record import bag_summary
-
-    print(f"recording: {bag_summary(bag)} (pidoc-record's log: {recorder.log_path})")
 
 
 def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,

@@ -25,6 +25,7 @@ MODULES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
            "pidoc_monitor": "pidoc_ros.ros.monitor_node",
            "vdp_controller": "pidoc_ros.ros.controller_node"}
 RECORDER = "pidoc_record"
+BAG = "bag"                         # a command's recording of its run, in its output directory
 
 
 @dataclass
@@ -72,6 +73,13 @@ def recorder_child(bag: Path, logs: Path) -> Child:
                          "files); move it away")
     return Child(RECORDER, [sys.executable, "-m", "pidoc_ros.cli.record", str(bag)],
                  logs / f"{RECORDER}.log")
+
+
+def print_recording(bag: Path, recorder: Child) -> None:
+    """What the recorder wrote, once it has stopped."""
+    from .record import bag_summary  # rclpy: only once the children are forked
+
+    print(f"recording: {bag_summary(bag)} (pidoc-record's log: {recorder.log_path})")
 
 
 def ros_args(**params) -> list[str]:

@@ -84,7 +84,8 @@ def _progress_printer():
 def _print_summary(summary: dict, out) -> None:
     metrics, terms = summary["metrics"], summary["loss_terms"]
     print(f"stopped after {summary['iterations']} iterations, {summary['evaluations']} "
-          f"evaluations, {summary['train_time_s']:.2f} s on the {summary['kernel']} path: "
+          f"evaluations, {summary['train_time_s']:.2f} s on the {summary['kernel']} path "
+          f"({summary['config']['device']}): "
           f"{summary['stop_reason']}", file=out)
     print(f"loss {summary['final_loss']:.6g} (MSE_NN {terms['nn']:.6g}, MSE_I "
           f"{terms['ic']:.3g}, MSE_D {terms['desired']:.6g}), mean over iterations "

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from dataclasses import dataclass, field
 
@@ -12,6 +13,7 @@ REDUCTIONS = ("sum", "mean")
 DATA_SCALES = ("2/Lam", "1/Lam")
 DTYPES = ("float32", "float64")
 DESIRED_LOSSES = ("paper", "decoupled")
+DEVICES = ("cpu", "cuda", "auto")
 
 
 class ConfigError(ValueError):
@@ -66,12 +68,17 @@ class PidocConfig:
                                             "(default: machine epsilon)", lower=0.0)
     gtol: float = _setting(1e-5, "L-BFGS-B projected-gradient tolerance", lower=0.0)
     threads: int = _setting(0, "torch threads (0: torch's default)", lower=0)
+    device: str = _setting("cpu", "where the network runs: cpu (the C kernel where it "
+                                  "builds), cuda (tensor operations on the GPU) or auto "
+                                  "(cuda if torch sees one, else cpu)", choices=DEVICES)
 
     def __post_init__(self):
         for setting in SETTINGS.values():
             problem = setting.problem(getattr(self, setting.name))
             if problem is not None:
                 raise ConfigError(f"{setting.name} {problem}")
+        # a configuration names the device that runs it, so auto never reaches a result
+        object.__setattr__(self, "device", resolve_device(self.device))
 
     def replace(self, **changes) -> PidocConfig:
         return dataclasses.replace(self, **changes)
@@ -83,6 +90,25 @@ class PidocConfig:
     def data_factor(self) -> float:
         """s in MSE_NN = |x_data - s x_pred|^2: scales the plant's amplitude 2 (or 1) to Lam."""
         return (2.0 if self.data_scale == "2/Lam" else 1.0) / self.amplitude
+
+
+@functools.cache
+def resolve_device(asked: str) -> str:
+    """cpu or cuda for a `device` setting, looked up once per process; a cuda that torch
+    cannot use is refused here, before anything trains, rather than by the first tensor."""
+    if asked == "cpu":
+        return "cpu"                  # without importing torch: the flags are checked first
+    import torch
+
+    if torch.cuda.is_available():
+        return "cuda"
+    if asked == "auto":
+        return "cpu"
+    build = torch.__version__
+    remedy = ("install the CUDA build, README" if torch.version.cuda is None else
+              f"a CUDA {torch.version.cuda} build that sees no GPU: check the driver, nvidia-smi")
+    raise ConfigError(f"device: cuda was asked for but torch.cuda.is_available() is False "
+                      f"(this torch build: {build}; {remedy})")
 
 
 SETTINGS: dict[str, Setting] = {

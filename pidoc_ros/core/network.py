@@ -11,8 +11,8 @@ that of its output (Taylor mode, exact):
 and the gradient of any loss of (x, x', x'') with respect to the parameters comes from the
 hand-derived adjoint of those few lines, as one autograd `Function`. On a CPU with a C
 compiler both passes run as one kernel over the whole network (`kernels`); the tensor
-operations here are the same math for every other case. Parameters live in one flat
-vector, which is what L-BFGS-B works on.
+operations here are the same math for every other case, a GPU included. Parameters live in
+one flat vector, which is what L-BFGS-B works on.
 """
 from __future__ import annotations
 
@@ -27,22 +27,23 @@ DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
 class TrajectoryNet:
     """An MLP of `layers` tanh layers of `neurons`; input t scaled to [-1, 1] over
-    [t_min, t_max]."""
+    [t_min, t_max]. It runs where its input streams are (`device`, "cpu" or "cuda")."""
 
     def __init__(self, layers: int, neurons: int, t_min: float, t_max: float,
-                 dtype: str = "float32"):
+                 dtype: str = "float32", device: str = "cpu"):
         if not t_max > t_min:
             raise ValueError(f"the time span must have t_max > t_min (got {t_min}, {t_max})")
         self.widths = [1] + [neurons] * layers + [1]
         self.t_min, self.t_max = float(t_min), float(t_max)
         self.dtype = DTYPES[dtype]
+        self.device = device
         self.shapes = list(zip(self.widths[1:], self.widths[:-1]))
         self.size = sum(rows * cols + rows for rows, cols in self.shapes)
 
     @property
     def kernel(self) -> str:
         """Which path computes this network: "c" (the CPU kernel) or "torch" (tensor ops)."""
-        return kernels.path(self.dtype)
+        return kernels.path(self.dtype, self.device)
 
     def initial_parameters(self, seed: int) -> torch.Tensor:
         """Xavier normal weights truncated at two deviations (tf.truncated_normal), zero biases."""
@@ -64,9 +65,10 @@ class TrajectoryNet:
         return params
 
     def input_streams(self, t: torch.Tensor) -> torch.Tensor:
-        """The stacked (tau, tau', tau'') of the scaled input, shape (3, N, 1)."""
+        """The stacked (tau, tau', tau'') of the scaled input, shape (3, N, 1), on the
+        network's device."""
         rate = 2.0 / (self.t_max - self.t_min)
-        tau = rate * (t.to(self.dtype) - self.t_min) - 1.0
+        tau = rate * (t.to(self.device, self.dtype) - self.t_min) - 1.0
         return torch.stack([tau, torch.full_like(tau, rate), torch.zeros_like(tau)])[..., None]
 
     def __call__(self, theta: torch.Tensor, streams: torch.Tensor) -> torch.Tensor:
@@ -105,7 +107,7 @@ class _TaylorMlp(torch.autograd.Function):
         params = ctx.net.unflatten(theta)
         grads = ctx.net.unflatten(theta_grad)
         adjoint = grad_out.to(theta_grad.dtype)[..., None]
-        ones = torch.ones(adjoint.shape[1], dtype=theta_grad.dtype)
+        ones = torch.ones(adjoint.shape[1], dtype=theta_grad.dtype, device=theta_grad.device)
         for index in reversed(range(len(params))):
             triple, *tanh_saved = ctx.saved[index]
             if tanh_saved:

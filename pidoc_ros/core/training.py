@@ -3,6 +3,10 @@
 This is the reference code's optimiser (TensorFlow 1's ScipyOptimizerInterface wraps the same
 scipy routine). The run records the loss at every iterate, can report progress, and can be
 cancelled from another thread between two iterations.
+
+L-BFGS-B works on float64 numpy in host memory; the window's data and the network live on
+the configuration's device. On a GPU each evaluation is then one copy of the parameters
+there and one copy of the loss with its gradient back.
 """
 from __future__ import annotations
 
@@ -44,6 +48,7 @@ class TrainResult:
     loss_history: np.ndarray
     loss_terms: dict[str, float]
     kernel: str                      # "c" or "torch": the path that computed the network
+    device: str                      # "cpu" or "cuda": where it ran
     cancelled: bool = False
     final_loss: float = field(init=False)
 
@@ -75,31 +80,34 @@ class PidocProblem:
             raise ValueError("x_data and x_initial must be finite")
         self.cfg = cfg
         self.t = t
-        self.net = TrajectoryNet(cfg.layers, cfg.neurons, t[0], t[-1], cfg.dtype)
-        dtype = self.net.dtype
+        self.net = TrajectoryNet(cfg.layers, cfg.neurons, t[0], t[-1], cfg.dtype, cfg.device)
+        on_device = {"device": self.net.device, "dtype": self.net.dtype}
         times = torch.from_numpy(t)
         self._streams = self.net.input_streams(times)
-        self._x_data = torch.from_numpy(x_data).to(dtype)
+        self._x_data = torch.from_numpy(x_data).to(**on_device)
         x_desired, _, x_ddot_desired = desired_trajectory(times, cfg.amplitude)
-        self._desired = (x_desired.to(dtype), x_ddot_desired.to(dtype))
+        self._desired = (x_desired.to(**on_device), x_ddot_desired.to(**on_device))
+        self._on_device = on_device
         self._x_initial = float(x_initial)
 
     def terms(self, theta: torch.Tensor) -> LossTerms:
-        trajectory = self.net(theta, self._streams)
+        trajectory = self.net(theta.to(**self._on_device), self._streams)
         return loss_terms(trajectory, self._x_data, self._x_initial, self._desired,
                           self.cfg.data_factor, self.cfg.reduction, self.cfg.desired_loss)
 
     def loss_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """What L-BFGS-B calls: the loss and its gradient, in float64 numpy."""
-        params = torch.from_numpy(theta).to(self.net.dtype).requires_grad_(True)
+        params = torch.from_numpy(theta).to(**self._on_device).requires_grad_(True)
         loss = self.terms(params).total(self.cfg.lam)
         (grad,) = torch.autograd.grad(loss, params)
-        return float(loss.detach()), grad.to(torch.float64).numpy()
+        # the loss travels with the gradient: one copy back from the device, not two
+        both = _to_host(torch.cat([loss.detach()[None], grad]))
+        return float(both[0]), both[1:]
 
     def trajectory(self, theta: torch.Tensor) -> np.ndarray:
         """(x, x', x'') at the window's samples, shape (3, N), float64."""
         with torch.no_grad():
-            return self.net(theta.to(self.net.dtype), self._streams).to(torch.float64).numpy()
+            return _to_host(self.net(theta.to(**self._on_device), self._streams))
 
 
 def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
@@ -154,7 +162,11 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
                        stop_reason="cancelled" if cancelled else str(result.message),
                        train_time_s=elapsed, loss_history=np.asarray(history),
                        loss_terms=final_terms.as_floats(), kernel=problem.net.kernel,
-                       cancelled=cancelled)
+                       device=problem.net.device, cancelled=cancelled)
+
+
+def _to_host(tensor: torch.Tensor) -> np.ndarray:
+    return tensor.to("cpu", torch.float64).numpy()
 
 
 @functools.cache

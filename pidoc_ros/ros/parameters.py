@@ -11,7 +11,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from pidoc_ros.core.settings import Setting
@@ -38,6 +38,14 @@ def descriptor(setting: Setting) -> ParameterDescriptor:
             from_value=float(setting.lower),
             to_value=math.inf if setting.upper is None else float(setting.upper))]
     return result
+
+
+class CombinationRefused(ParameterException):
+    """Values each within its own rule that together break one (rclpy's exceptions name a
+    single parameter and wrap the reason in its own words)."""
+
+    def __init__(self, reason: str):
+        Exception.__init__(self, reason)
 
 
 def declare_parameters(node: Node, settings: list[Setting],
@@ -71,7 +79,7 @@ def declare_parameters(node: Node, settings: list[Setting],
     if check_all is not None:
         reason = check_all(parameter_values(node, settings))
         if reason:
-            raise InvalidParameterValueException("parameters", "", reason)
+            raise CombinationRefused(reason)
 
 
 def parameter_values(node: Node, settings: list[Setting]) -> dict:

@@ -75,6 +75,8 @@ class PidocNode(Node):
         self._unsent: deque[Outcome] = deque()      # trained, waiting for readers to catch up
         self._unsent_dropped = 0
         self._unacknowledged = 0
+        self._not_trained = [0, 0]      # windows failed, cancelled
+        self._filled_at = -math.inf     # when the last window filled (time.monotonic())
         self._losses = Rises()
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
@@ -112,8 +114,24 @@ class PidocNode(Node):
         for window in self._windower.add(sample):
             values = parameter_values(self, self.PARAMETERS)
             x_initial = window.x[0] if math.isnan(values["x0"]) else values["x0"]
-            self._worker.submit(Job(window, training_config(values), float(x_initial),
-                                    values["warm_start"], time.monotonic()))
+            job = Job(window, training_config(values), float(x_initial), values["warm_start"],
+                      time.monotonic())
+            skipped = self._worker.submit(job)
+            if skipped is not None:
+                self._warn_skipped(skipped, job)
+            self._filled_at = job.full_at
+
+    def _warn_skipped(self, skipped: Job, newer: Job) -> None:
+        """Why a window was never trained, and what to change so that each one is."""
+        last = self._last.result if self._last is not None else None
+        pace = f"windows fill every {newer.full_at - self._filled_at:.2f} s" + (
+            f", the last one trained in {last.train_time_s:.2f} s" if last is not None else "")
+        self.get_logger().warning(
+            f"window {skipped.window.index} skipped: window {newer.window.index} filled before "
+            f"training could start on it ({pace}; {self._worker.skipped} skipped in all). "
+            "Training is slower than the windows arrive: to train every window, raise hop, "
+            "lower max_iter, or feed the samples slower (the sim's real_time_factor)",
+            throttle_duration_sec=PROGRESS_LOG_PERIOD_S)
 
     def _on_cancel(self, _request, response):
         response.success = self._worker.cancel_current()
@@ -131,6 +149,7 @@ class PidocNode(Node):
                 self._wait_to_publish(outcome)
                 continue
             self._last = outcome
+            self._not_trained[outcome.error == "cancelled"] += 1
             log = self.get_logger().warning if outcome.error == "cancelled" else \
                 self.get_logger().error
             log(f"{_span(outcome)}: {outcome.error}; nothing published")
@@ -170,9 +189,9 @@ class PidocNode(Node):
 
     def _publish(self, outcome: Outcome) -> None:
         window, result = outcome.job.window, outcome.result
-        self._control_pub.publish(trajectory_msg(window.t, outcome.trajectory))
+        self._control_pub.publish(trajectory_msg(window.t, outcome.trajectory, window.index))
         desired = np.array(desired_trajectory(window.t, outcome.job.cfg.amplitude))
-        self._desired_pub.publish(trajectory_msg(window.t, desired))
+        self._desired_pub.publish(trajectory_msg(window.t, desired, window.index))
         self._published += 1
         self._published_at = time.monotonic()
         self._last = outcome
@@ -206,6 +225,8 @@ class PidocNode(Node):
             "windows_dropped_unpublished": self._unsent_dropped,
             "windows_unacknowledged": self._unacknowledged,
             "windows_skipped": self._worker.skipped,
+            "windows_failed": self._not_trained[0],
+            "windows_cancelled": self._not_trained[1],
             "samples_accepted": windower.accepted,
             "samples_missing": windower.timeline.missing,
             "samples_dropped": sum(dropped.values()),
@@ -231,18 +252,23 @@ class PidocNode(Node):
             values.update(iterations=result.iterations, evaluations=result.evaluations,
                           stop_reason=result.stop_reason, loss=result.final_loss,
                           **{f"loss_{k}": v for k, v in result.loss_terms.items()},
-                          train_time_s=result.train_time_s, kernel=result.kernel)
+                          train_time_s=result.train_time_s, kernel=result.kernel,
+                          device=result.device)
         return values
 
     def _level(self, values: dict) -> tuple[str, str]:
         """ERROR while the last window failed; WARN once for samples dropped, or missing from
-        the stream (a gap in the stamps), since the last status; OK otherwise."""
+        the stream (a gap in the stamps), or windows skipped, since the last status; OK
+        otherwise."""
         last = self._last
-        new = self._losses.since_last(values["samples_dropped"], values["samples_missing"])
+        new = self._losses.since_last(values["samples_dropped"], values["samples_missing"],
+                                      values["windows_skipped"])
         if last is not None and last.error is not None and last.error != "cancelled":
             return "ERROR", f"window {last.job.window.index} failed: {last.error}"
         if any(new):
-            return "WARN", f"{new[0]} samples dropped, {new[1]} missing"
+            return "WARN", ", ".join(f"{count} {what}" for count, what in zip(new, (
+                "samples dropped", "samples missing",
+                "windows skipped (training is slower than the windows arrive)")) if count)
         return "OK", values["state"]
 
     def close(self) -> int:

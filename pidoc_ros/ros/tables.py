@@ -44,12 +44,14 @@ SAMPLE_BOUND = Setting("sample_bound", 1e3, "samples with |x| or |x'| above this
                        "and counted (out_of_range): no state of the circuit, and one such "
                        "value makes a whole window diverge", lower=0.0, lower_open=True)
 
-# the pidoc parameters that are settings of the core's PidocConfig, under the same names
+# the pidoc parameters that are settings of the core's PidocConfig, under the same names;
+# torch threads and the device hold for the node's whole life (read-only)
 PIDOC_CONFIG_PARAMETERS = ("amplitude", "lam", "layers", "neurons", "max_iter", "reduction",
-                           "data_scale", "desired_loss", "dtype", "seed", "threads")
+                           "data_scale", "desired_loss", "dtype", "seed", "threads", "device")
+PIDOC_FIXED_AT_START = ("threads", "device")
 PIDOC_PARAMETERS = [
-    *(SETTINGS[name] for name in PIDOC_CONFIG_PARAMETERS if name != "threads"),
-    SETTINGS["threads"].replace(read_only=True),
+    *(SETTINGS[name].replace(read_only=name in PIDOC_FIXED_AT_START)
+      for name in PIDOC_CONFIG_PARAMETERS),
     Setting("window", 3000, "samples per training window", lower=2),
     Setting("hop", 3000, "samples between the starts of two windows", lower=1),
     Setting("x0", math.nan, "position MSE_I pins the first point to; nan = the window's "
