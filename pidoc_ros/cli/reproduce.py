@@ -48,6 +48,15 @@ def command_line(args: argparse.Namespace) -> str:
             + " ".join(map(str, args.seeds)))
 
 
+def _has_width(stream) -> bool:
+    """A terminal that says how wide it is: where a bar can be drawn (a pseudo-terminal of
+    zero columns, as `script` gives, draws none; it gets plain lines)."""
+    try:
+        return stream.isatty() and os.get_terminal_size(stream.fileno()).columns > 0
+    except OSError:
+        return False
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -68,7 +77,7 @@ def main(argv=None) -> int:
     runs_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cells, distinct = planned_runs(names, base, args.seeds)
-    failures = sweep(distinct, runs_dir, args.jobs, sys.stderr, bar=sys.stderr.isatty())
+    failures = sweep(distinct, runs_dir, args.jobs, sys.stderr, bar=_has_width(sys.stderr))
     outcome = SweepOutcome(cells, runs_dir, failures, time.perf_counter() - started)
     write_outputs(args.out, names, outcome, command_line(args))
     if failures:
