@@ -119,7 +119,9 @@ def bag_summary(bag: Path) -> str:
         return f"no closed bag at {bag} ({error})"
 
 
-class Recorder(Node):
+class BagRecorder(Node):
+    """pidoc-record's node: a raw subscription per topic, each message into the bag's writer."""
+
     NAME = NAME
     PARAMETERS: list = []
 
@@ -303,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     if (problem := bag_problem(args.out_dir)) is not None:
         parser.error(f"OUT_DIR {args.out_dir} {problem}")
 
-    class Recording(Recorder):
+    class Recording(BagRecorder):
         """This command's bag and topics: run_node makes the node from a class."""
 
         def __init__(self):
