@@ -13,6 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import pytest
+
 FIRST_DOMAIN, LAST_DOMAIN, BLOCK = 10, 99, 8
 BLOCKS = (LAST_DOMAIN - FIRST_DOMAIN + 1) // BLOCK
 
@@ -39,3 +41,43 @@ atexit.register(_DOMAIN_LOCK.close)
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+# the network's two paths, for the tests that run on both (torch imported only here)
+def fused_available():
+    from pidoc_ros.core import kernels
+
+    if kernels._library() is None:
+        pytest.skip("no C compiler for the network kernel")
+
+
+@pytest.fixture
+def tensor_operations(monkeypatch):
+    """PIDOC_KERNELS=torch, as a user sets it: the CPU runs the tensor operations."""
+    import torch
+
+    from pidoc_ros.core import kernels
+
+    monkeypatch.setenv("PIDOC_KERNELS", "torch")
+    kernels._library.cache_clear()
+    assert kernels.path(torch.float64) == "torch"
+    yield
+    kernels._library.cache_clear()
+
+
+@pytest.fixture(params=["kernel", "tensor"])
+def network_path(request, monkeypatch):
+    """The test runs on the C kernel (and checks that it did) and on tensor operations."""
+    if request.param == "tensor":
+        request.getfixturevalue("tensor_operations")
+        yield request.param
+        return
+    from pidoc_ros.core import kernels
+
+    fused_available()
+    calls = []
+    real_forward = kernels.network_forward
+    monkeypatch.setattr(kernels, "network_forward",
+                        lambda *args: calls.append(args) or real_forward(*args))
+    yield request.param
+    assert calls, "the network never ran on the kernel"

@@ -1,6 +1,7 @@
 """Helpers for the integration tests: real node processes and a listening test node."""
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -93,6 +94,18 @@ class Listener:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(2.0)
+
+
+@contextlib.contextmanager
+def listening(*subscriptions, name: str = "test_listener"):
+    """A Listener subscribed to each (type, topic, qos), closed afterwards."""
+    listener = Listener(name)
+    for msg_type, topic, qos in subscriptions:
+        listener.subscribe(msg_type, topic, qos)
+    try:
+        yield listener
+    finally:
+        listener.close()
 
 
 def status_values(status) -> dict[str, str]:

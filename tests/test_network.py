@@ -4,43 +4,13 @@ import re
 import numpy as np
 import pytest
 import torch
+from conftest import fused_available
 
 from pidoc_ros.core import kernels
 from pidoc_ros.core.network import TrajectoryNet
 
 NEEDS_CUDA = pytest.mark.skipif(not torch.cuda.is_available(),
                                 reason="no CUDA device on this machine")
-
-
-def fused_available():
-    if kernels._library() is None:
-        pytest.skip("no C compiler for the network kernel")
-
-
-@pytest.fixture
-def tensor_operations(monkeypatch):
-    """PIDOC_KERNELS=torch, as a user sets it: the CPU runs the tensor operations."""
-    monkeypatch.setenv("PIDOC_KERNELS", "torch")
-    kernels._library.cache_clear()
-    assert kernels.path(torch.float64) == "torch"
-    yield
-    kernels._library.cache_clear()
-
-
-@pytest.fixture(params=["kernel", "tensor"])
-def network_path(request, monkeypatch):
-    """The test runs on the C kernel (and checks that it did) and on tensor operations."""
-    if request.param == "tensor":
-        request.getfixturevalue("tensor_operations")
-        yield request.param
-        return
-    fused_available()
-    calls = []
-    real_forward = kernels.network_forward
-    monkeypatch.setattr(kernels, "network_forward",
-                        lambda *args: calls.append(args) or real_forward(*args))
-    yield request.param
-    assert calls, "the network never ran on the kernel"
 
 
 def autograd_derivatives(net, theta, t):

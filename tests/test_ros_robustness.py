@@ -5,7 +5,7 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from rosgraph import Listener, start_node, statuses, stop
+from rosgraph import listening, start_node, statuses, stop
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -16,11 +16,9 @@ from pidoc_ros.ros.messages import seconds, to_time
 
 @pytest.fixture
 def listener():
-    node = Listener()
-    node.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-    node.subscribe(JointTrajectory, "/pidoc/control", LATCHED_QOS)
-    yield node
-    node.close()
+    with listening((DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS),
+                   (JointTrajectory, "/pidoc/control", LATCHED_QOS)) as node:
+        yield node
 
 
 def sample(t, position=(1.0,), velocity=(0.0,)):

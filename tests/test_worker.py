@@ -16,7 +16,7 @@ BENCHMARK = PidocConfig()
 
 def job(index, cfg=SMALL, points=200, warm_start=False):
     t, x, v = simulate(cfg.mu, cfg.x0, cfg.v0, np.linspace(0.0, 10.0, points))
-    return Job(Window(index, t, x, v), cfg, cfg.x0, warm_start, time.monotonic())
+    return Job(Window(index, t, x, v, np.zeros_like(t)), cfg, cfg.x0, warm_start, time.monotonic())
 
 
 def outcome(worker, timeout=60.0):

@@ -94,3 +94,13 @@ class TrajectoryReference:
         if not self.t[0] - tolerance <= t <= self.t[-1] + tolerance:
             return None
         return Reference(*(float(np.interp(t, self.t, row)) for row in self._values))
+
+
+def model_problem(mu: float, limit: float) -> str | None:
+    """Why an identified mu is refused as the controller's model: not finite, negative, or
+    beyond `limit` (no circuit the controller was built for)."""
+    if not math.isfinite(mu):
+        return "not_finite"
+    if mu < 0.0:
+        return "negative"
+    return "beyond_limit" if mu > limit else None

@@ -10,6 +10,7 @@ there and one copy of the loss with its gradient back.
 """
 from __future__ import annotations
 
+import abc
 import ctypes
 import functools
 import math
@@ -61,14 +62,12 @@ class TrainResult:
         return float(np.mean(self.loss_history))
 
 
-class PidocProblem:
-    """PIDOC's loss on one window, as a function of the flat parameter vector.
+class WindowProblem(abc.ABC):
+    """A loss on one window of samples as a function of one flat parameter vector: what
+    `train` optimises. `t` are the sample times (any spacing, increasing), `x_data` the
+    plant's charge there; a subclass says what the loss is (`loss`) and what its terms are."""
 
-    `t` are the sample times (any spacing, increasing), `x_data` the plant's charge there,
-    `x_initial` the position MSE_I pins the first point to.
-    """
-
-    def __init__(self, cfg: PidocConfig, t: np.ndarray, x_data: np.ndarray, x_initial: float):
+    def __init__(self, cfg: PidocConfig, t: np.ndarray, x_data: np.ndarray):
         t = np.asarray(t, dtype=float)
         x_data = np.asarray(x_data, dtype=float)
         if t.ndim != 1 or t.shape != x_data.shape or t.size < 2:
@@ -76,29 +75,30 @@ class PidocProblem:
                              f"(got {t.shape} and {x_data.shape})")
         if not np.all(np.diff(t) > 0):
             raise ValueError("sample times must be strictly increasing")
-        if not (np.all(np.isfinite(x_data)) and math.isfinite(x_initial)):
-            raise ValueError("x_data and x_initial must be finite")
+        if not np.all(np.isfinite(x_data)):
+            raise ValueError("x_data must be finite")
         self.cfg = cfg
         self.t = t
         self.net = TrajectoryNet(cfg.layers, cfg.neurons, t[0], t[-1], cfg.dtype, cfg.device)
-        on_device = {"device": self.net.device, "dtype": self.net.dtype}
-        times = torch.from_numpy(t)
-        self._streams = self.net.input_streams(times)
-        self._x_data = torch.from_numpy(x_data).to(**on_device)
-        x_desired, _, x_ddot_desired = desired_trajectory(times, cfg.amplitude)
-        self._desired = (x_desired.to(**on_device), x_ddot_desired.to(**on_device))
-        self._on_device = on_device
-        self._x_initial = float(x_initial)
+        self._on_device = {"device": self.net.device, "dtype": self.net.dtype}
+        self._streams = self.net.input_streams(torch.from_numpy(t))
+        self._x_data = self._tensor(x_data)
 
-    def terms(self, theta: torch.Tensor) -> LossTerms:
-        trajectory = self.net(theta.to(**self._on_device), self._streams)
-        return loss_terms(trajectory, self._x_data, self._x_initial, self._desired,
-                          self.cfg.data_factor, self.cfg.reduction, self.cfg.desired_loss)
+    def _tensor(self, values) -> torch.Tensor:
+        """A window's array on the network's device, in its precision."""
+        return torch.from_numpy(np.asarray(values, dtype=float)).to(**self._on_device)
+
+    def initial_parameters(self) -> torch.Tensor:
+        return self.net.initial_parameters(self.cfg.seed)
+
+    @abc.abstractmethod
+    def loss(self, params: torch.Tensor) -> torch.Tensor:
+        """The scalar L-BFGS-B minimises."""
 
     def loss_and_grad(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """What L-BFGS-B calls: the loss and its gradient, in float64 numpy."""
         params = torch.from_numpy(theta).to(**self._on_device).requires_grad_(True)
-        loss = self.terms(params).total(self.cfg.lam)
+        loss = self.loss(params)
         (grad,) = torch.autograd.grad(loss, params)
         # the loss travels with the gradient: one copy back from the device, not two
         both = _to_host(torch.cat([loss.detach()[None], grad]))
@@ -110,7 +110,28 @@ class PidocProblem:
             return _to_host(self.net(theta.to(**self._on_device), self._streams))
 
 
-def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
+class PidocProblem(WindowProblem):
+    """PIDOC's loss on one window; `x_initial` is the position MSE_I pins the first point to."""
+
+    def __init__(self, cfg: PidocConfig, t: np.ndarray, x_data: np.ndarray, x_initial: float):
+        if not math.isfinite(x_initial):
+            raise ValueError(f"x_initial must be finite (got {x_initial})")
+        super().__init__(cfg, t, x_data)
+        x_desired, _, x_ddot_desired = desired_trajectory(torch.from_numpy(self.t),
+                                                          cfg.amplitude)
+        self._desired = (x_desired.to(**self._on_device), x_ddot_desired.to(**self._on_device))
+        self._x_initial = float(x_initial)
+
+    def terms(self, theta: torch.Tensor) -> LossTerms:
+        trajectory = self.net(theta.to(**self._on_device), self._streams)
+        return loss_terms(trajectory, self._x_data, self._x_initial, self._desired,
+                          self.cfg.data_factor, self.cfg.reduction, self.cfg.desired_loss)
+
+    def loss(self, params: torch.Tensor) -> torch.Tensor:
+        return self.terms(params).total(self.cfg.lam)
+
+
+def train(problem: WindowProblem, theta0: torch.Tensor | None = None,
           progress: Progress | None = None, cancel: threading.Event | None = None) -> TrainResult:
     """Train from `theta0` (default: the seeded initialisation) until L-BFGS-B stops.
 
@@ -119,7 +140,7 @@ def train(problem: PidocProblem, theta0: torch.Tensor | None = None,
     cfg = problem.cfg
     _keep_large_allocations_on_the_heap()
     if theta0 is None:
-        theta0 = problem.net.initial_parameters(cfg.seed)
+        theta0 = problem.initial_parameters()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     evaluations = 0

@@ -6,6 +6,7 @@ time). Samples that cannot be read are dropped by the caller with a reason (`dro
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 
@@ -20,6 +21,7 @@ class Window:
     t: np.ndarray
     x: np.ndarray
     x_dot: np.ndarray
+    effort: np.ndarray     # the force each sample reports; 0 where a sample carries none
 
 
 class Windower:
@@ -28,7 +30,7 @@ class Windower:
     def __init__(self, size: int, hop: int):
         self.resize(size, hop)
         self.timeline = Timeline()
-        self._samples: list[tuple[float, float, float]] = []
+        self._samples: list[tuple[float, float, float, float]] = []
         self._skip = 0                       # samples between windows when hop > size
         self._rejected = Counter()
         self.accepted = 0
@@ -73,11 +75,11 @@ class Windower:
         if self._skip:
             self._skip -= 1
             return None
-        self._samples.append((sample.t, sample.x, sample.x_dot))
+        effort = 0.0 if math.isnan(sample.effort) else sample.effort
+        self._samples.append((sample.t, sample.x, sample.x_dot, effort))
         if len(self._samples) < self.size:
             return None
-        t_arr, x_arr, v_arr = np.array(self._samples[:self.size]).T
-        window = Window(self.windows, t_arr, x_arr, v_arr)
+        window = Window(self.windows, *np.array(self._samples[:self.size]).T)
         self.windows += 1
         del self._samples[:self.hop]
         self._skip = max(0, self.hop - self.size)

@@ -3,6 +3,9 @@
 The executor hands over windows and collects results through queues and never waits on
 training; the worker owns the network weights (for warm starts). When windows arrive faster
 than they train, the newest pending one wins and the others are counted as skipped.
+
+A job trains PIDOC (the published objective) or, with `identify` settings, identifies the
+plant's mu on its window with the network and with least squares side by side.
 """
 from __future__ import annotations
 
@@ -15,6 +18,8 @@ import numpy as np
 import torch
 
 from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.identification import Estimate, IdentifySettings, least_squares_mu
+from pidoc_ros.core.inverse import IdentifyProblem
 from pidoc_ros.core.training import PidocProblem, TrainResult, train
 
 from .windowing import Window
@@ -27,6 +32,16 @@ class Job:
     x_initial: float
     warm_start: bool
     full_at: float                   # time.monotonic() when the window filled
+    identify: IdentifySettings | None = None     # None: the pidoc objective
+
+    def problem(self):
+        window = self.window
+        if self.identify is None:
+            return PidocProblem(self.cfg, window.t, window.x, self.x_initial)
+        return IdentifyProblem(self.cfg, window.t, window.x, window.x_dot, window.effort,
+                               identify_from=self.identify.identify_from,
+                               mu_initial=self.identify.mu_initial,
+                               residual_weight=self.identify.residual_weight)
 
 
 @dataclass
@@ -37,6 +52,10 @@ class Outcome:
     error: str | None
     started_at: float
     finished_at: float
+    # identify: "pinn" and "least_squares" -> the estimate (None: least squares could not
+    # identify this window), with the reason least squares gave none
+    estimates: dict[str, Estimate | None] | None = None
+    least_squares_problem: str | None = None
 
 
 class TrainingWorker:
@@ -114,12 +133,12 @@ class TrainingWorker:
 
     def _train(self, job: Job) -> Outcome:
         started = time.monotonic()
-        cfg, window = job.cfg, job.window
-        shape = (cfg.layers, cfg.neurons, cfg.dtype)
+        cfg = job.cfg
+        shape = (cfg.layers, cfg.neurons, cfg.dtype, job.identify is None)
         warm = job.warm_start and self._warm is not None and self._warm[0] == shape
         theta0 = self._warm[1] if warm else None
         try:
-            problem = PidocProblem(cfg, window.t, window.x, job.x_initial)
+            problem = job.problem()
             result = train(problem, theta0=theta0, cancel=self._cancel,
                            progress=lambda i, loss: setattr(self, "progress", (i, loss)))
             trajectory = None if result.cancelled else problem.trajectory(result.theta)
@@ -129,4 +148,20 @@ class TrainingWorker:
         if result.cancelled:
             return Outcome(job, result, None, "cancelled", started, time.monotonic())
         self._warm = (shape, result.theta)
-        return Outcome(job, result, trajectory, None, started, time.monotonic())
+        outcome = Outcome(job, result, trajectory, None, started, time.monotonic())
+        if job.identify is not None:
+            self._add_estimates(outcome, problem)
+        return outcome
+
+    @staticmethod
+    def _add_estimates(outcome: Outcome, problem: IdentifyProblem) -> None:
+        """The network's estimate, and least squares' on the same window beside it."""
+        window, settings = outcome.job.window, outcome.job.identify
+        outcome.estimates = {"pinn": problem.estimate(outcome.result.theta),
+                             "least_squares": None}
+        try:
+            outcome.estimates["least_squares"] = least_squares_mu(
+                window.t, window.x, window.x_dot, window.effort, settings.identify_from,
+                settings.savgol_window)
+        except ValueError as error:
+            outcome.least_squares_problem = str(error)

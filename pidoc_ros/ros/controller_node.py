@@ -6,6 +6,13 @@ force into a command stamped with the sample's time (what a lock-step simulator 
 with the reference it followed as the command's position and velocity (empty when none was in
 force), so that a monitor can measure the plant against it. Outside a trajectory's span it
 applies no force and counts the sample as reference_missing.
+
+The model's mu in the laws is the `mu_model` parameter, or with `mu_source` = pinn or
+least_squares the latest estimate of that source that pidoc published on `model_topic`, from
+the next sample on (the parameter until one comes). An estimate that is not finite, negative
+or above `model_mu_limit` (or missing, or not a number) is refused and counted, and the one in
+use stays. Every estimate of either source that passes is kept, so that switching `mu_source`
+at run time takes effect at once; with mu_source = parameter they change nothing.
 """
 from __future__ import annotations
 
@@ -13,6 +20,7 @@ import math
 import sys
 import time
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -26,12 +34,13 @@ from pidoc_ros.core.control import (
     TrajectoryReference,
     control,
     desired_reference,
+    model_problem,
 )
 
 from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
+from .diagnostics import Rises, diagnostic_array, diagnostic_status
 from .flow import flush, try_publish
-from .messages import sample_from, trajectory_arrays
+from .messages import model_estimate, sample_from, trajectory_arrays, window_number
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
 
@@ -39,6 +48,8 @@ STATUS_PERIOD_S = 1.0
 HELD_CHECK_S = 0.005                 # how often held commands are retried
 HELD_LIMIT = 20000                   # commands held at most; past it the oldest is dropped
 LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
+REFUSED_LOG_PERIOD_S = 5.0           # at most one warning of a refused model per period
+NO_WINDOW = -1                       # model_window: the parameter in use, or no frame_id
 
 
 class VdpController(Node):
@@ -48,7 +59,11 @@ class VdpController(Node):
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
         declare_parameters(self, self.PARAMETERS)
-        self.add_post_set_parameters_callback(lambda _params: self._read_parameters())
+        # source -> (mu, window): the latest estimate of each that passed model_problem
+        self._estimates: dict[str, tuple[float, int]] = {}
+        self._model_updates = self._model_rejected = 0
+        self._rejections = Rises()
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self._read_parameters()
         self._trajectory: TrajectoryReference | None = None
         self._answered = self._saturations = self._reference_missing = 0
@@ -64,6 +79,8 @@ class VdpController(Node):
         reference_topic = self.get_parameter("reference_topic").value
         self.create_subscription(JointTrajectory, reference_topic, self._on_trajectory,
                                  graph.RESULT_READER_QOS)
+        self.create_subscription(DiagnosticArray, self.get_parameter("model_topic").value,
+                                 self._on_model, graph.RESULT_READER_QOS)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._retry = steady_timer(self, HELD_CHECK_S, self._send_held)
         self._retry.cancel()                                 # runs only while some are held
@@ -72,7 +89,8 @@ class VdpController(Node):
             f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
             f"{self.resolve_topic_name(graph.COMMAND)}, reference {self._reference}"
             + (f" ({self.resolve_topic_name(reference_topic)})"
-               if self._reference == "trajectory" else f" ({self._amplitude:g} sin t)"))
+               if self._reference == "trajectory" else f" ({self._amplitude:g} sin t)")
+            + f", mu_model {self._model_text()}")
 
     def _join(self) -> None:
         """Take samples only once the readers of the commands have matched: a simulator that
@@ -90,9 +108,63 @@ class VdpController(Node):
         values = parameter_values(self, self.PARAMETERS)
         self._law, self._reference, self._amplitude = (values["law"], values["reference"],
                                                        values["amplitude"])
-        self._gains = Gains(values["kp"], values["kd"], values["mu_model"], values["u_max"])
+        self._mu_source, self._mu_parameter = values["mu_source"], values["mu_model"]
+        self._model_mu_limit = values["model_mu_limit"]
+        self._gains = Gains(values["kp"], values["kd"], self._model_mu(), values["u_max"])
         self._wait_for_readers = values["wait_for_readers"]
         self._sample_bound = values["sample_bound"]
+
+    def _estimate_in_use(self) -> tuple[float, int] | None:
+        """(mu, window) of the latest estimate of mu_source accepted; None: the parameter."""
+        return self._estimates.get(self._mu_source)
+
+    def _model_mu(self) -> float:
+        estimate = self._estimate_in_use()
+        return self._mu_parameter if estimate is None else estimate[0]
+
+    def _model_text(self) -> str:
+        """"1.4987 (pinn, window 2)", or "1 (parameter)"."""
+        estimate = self._estimate_in_use()
+        if estimate is None:
+            return f"{self._mu_parameter:g} (parameter)"
+        return f"{estimate[0]:g} ({self._mu_source}, window {estimate[1]})"
+
+    def _on_parameters_set(self, params) -> None:
+        before = self._model_mu()
+        self._read_parameters()
+        names = {p.name for p in params}
+        if "mu_source" in names or self._model_mu() != before:
+            switched = f"mu_source {self._mu_source}: " if "mu_source" in names else ""
+            self.get_logger().info(f"{switched}mu_model {before:g} -> {self._model_text()}")
+        elif "mu_model" in names and self._estimate_in_use() is not None:
+            self.get_logger().info(
+                f"mu_model parameter set to {self._mu_parameter:g}: not in use while "
+                f"mu_source = {self._mu_source}; mu_model stays {self._model_text()}")
+
+    def _on_model(self, msg: DiagnosticArray) -> None:
+        """Keep each source's estimate that passes; count and log those of mu_source."""
+        window = window_number(msg)
+        window = NO_WINDOW if window is None else window
+        before = self._model_mu()
+        for source, key in graph.MODEL_ESTIMATES.items():
+            mu = model_estimate(msg, source)
+            problem = mu if isinstance(mu, str) else model_problem(mu, self._model_mu_limit)
+            if problem is None:
+                self._estimates[source] = (mu, window)
+            if source != self._mu_source:
+                continue
+            if problem is None:
+                self._model_updates += 1
+                self.get_logger().info(f"mu_model {before:g} -> {self._model_text()}")
+            else:
+                self._model_rejected += 1
+                written = next((p.value for s in msg.status for p in s.values if p.key == key),
+                               "")
+                self.get_logger().warning(
+                    f"refused the {source} estimate {written!r} of window {window}: {problem}; "
+                    f"mu_model stays {self._model_text()} ({self._model_rejected} refused in "
+                    "all)", throttle_duration_sec=REFUSED_LOG_PERIOD_S)
+        self._gains = replace(self._gains, mu_model=self._model_mu())
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -160,6 +232,7 @@ class VdpController(Node):
 
     def _status(self) -> None:
         latencies = np.array(self._latencies) * 1e3
+        estimate = self._estimate_in_use()
         values = {"law": self._law, "reference": self._reference,
                   "samples_answered": self._answered, "samples_dropped": self._samples_dropped,
                   "saturations": self._saturations, "reference_missing": self._reference_missing,
@@ -167,15 +240,20 @@ class VdpController(Node):
                   "trajectories_rejected": self._trajectories_rejected,
                   "commands_held": self._commands_held,
                   "commands_dropped": self._commands_dropped,
+                  "mu_source": self._mu_source, "mu_model": float(self._model_mu()),
+                  "model_updates": self._model_updates, "model_rejected": self._model_rejected,
+                  "model_window": NO_WINDOW if estimate is None else estimate[1],
                   "latency_p50_ms": float(np.percentile(latencies, 50)) if latencies.size
                   else math.nan,
                   "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size
                   else math.nan}
-        level = "WARN" if self._reference_missing or self._samples_dropped else "OK"
+        (refused,) = self._rejections.since_last(self._model_rejected)
+        level = "WARN" if self._reference_missing or self._samples_dropped or refused else "OK"
+        message = f"{self._law}, {self._reference}, mu_model {self._model_mu():g}" + (
+            f", models refused: {refused}" if refused else "")
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
-            [diagnostic_status(self._status_name, level, f"{self._law}, {self._reference}",
-                               values)]))
+            [diagnostic_status(self._status_name, level, message, values)]))
 
     def close(self) -> int:
         """The commands sent, and the last status, taken by their readers before it goes."""

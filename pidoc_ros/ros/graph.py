@@ -13,12 +13,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 # topics and services
 CHARGE = "vdp/charge"                # sensor_msgs/JointState, one per simulated step
+TRUTH = "vdp/truth"                  # sensor_msgs/JointState: the same samples, noise-free, for
+                                     # evaluation only (no controller reads it)
 FORCE = "vdp/force"                  # std_msgs/Float64, external forcing u
 COMMAND = "vdp/command"              # sensor_msgs/JointState: a controller's u, stamped with
                                      # the time of the sample it answers
 RESET = "vdp_sim/reset"              # std_srvs/Trigger: a new episode from (x0, v0) at t = 0
 CONTROL = "pidoc/control"            # trajectory_msgs/JointTrajectory, per trained window
 DESIRED = "pidoc/desired"            # trajectory_msgs/JointTrajectory, x_D on the same samples
+MODEL = "pidoc/model"                # diagnostic_msgs/DiagnosticArray, per identified window
 CANCEL = "pidoc/cancel"              # std_srvs/Trigger: stop the training run in progress
 DIAGNOSTICS = "/diagnostics"         # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                     # rosgraph_msgs/Clock, simulated time
@@ -36,6 +39,12 @@ CONTROL_TASK = "control vs desired"
 PLANT_TRACKING_TASK = "plant vs desired"
 MONITOR_INPUT_TASK = "input"
 CONTROLLER_TASK = "control"
+MODEL_TASK = "model"
+
+# pidoc/model: one DiagnosticStatus "<pidoc>: model" per identified window, stamped with the
+# window's first sample and its number in frame_id (as pidoc/control); each estimator's mu
+# under these keys, written exactly (repr), with its residual figures beside it
+MODEL_ESTIMATES = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
 
 
 def status_name(node: str, task: str) -> str:

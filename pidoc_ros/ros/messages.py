@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pidoc_ros.online.samples import Sample, read_command, read_sample
 
-from .graph import JOINT, WINDOW_FRAME_PREFIX
+from .graph import JOINT, MODEL_ESTIMATES, WINDOW_FRAME_PREFIX
 
 NANO = 1_000_000_000
 
@@ -76,3 +77,41 @@ def trajectory_arrays(msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
                            [p.velocities[0] for p in msg.points],
                            [p.accelerations[0] for p in msg.points]])
     return t, trajectory
+
+
+def model_msg(status_name: str, window: int, t: np.ndarray, identify_from: str,
+              estimates: dict) -> DiagnosticArray:
+    """pidoc/model for one window: stamped and numbered as its trajectories are, one value per
+    figure of each estimator (`estimates`: "pinn" / "least_squares" -> Estimate or None), the
+    estimates written exactly so that a controller reads the value that was computed."""
+    values = {"window": window, "window_start_s": float(t[0]), "window_end_s": float(t[-1]),
+              "samples": int(len(t)), "identify_from": identify_from}
+    for source, estimate in estimates.items():
+        key = MODEL_ESTIMATES[source]
+        figures = {key: "mu", f"{key}_residual_rms": "residual_rms"}
+        if source == "least_squares":
+            figures[f"{key}_standard_error"] = "standard_error"
+        values.update({name: repr(getattr(estimate, field)) if estimate is not None else "nan"
+                       for name, field in figures.items()})
+    message = ", ".join(f"{MODEL_ESTIMATES[s]} = {values[MODEL_ESTIMATES[s]]}" for s in estimates)
+    status = DiagnosticStatus(level=DiagnosticStatus.OK, name=status_name, hardware_id=JOINT,
+                              message=message,
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = to_time(float(t[0]))
+    msg.header.frame_id = f"{WINDOW_FRAME_PREFIX}{window}"
+    return msg
+
+
+def model_estimate(msg: DiagnosticArray, source: str) -> float | str:
+    """The estimate of mu from `source` ("pinn" or "least_squares") in a pidoc/model message,
+    or why there is none: no status carries it (no_estimate), or it is not a number."""
+    key = MODEL_ESTIMATES[source]
+    for status in msg.status:
+        for pair in status.values:
+            if pair.key == key:
+                try:
+                    return float(pair.value)
+                except ValueError:
+                    return "not_a_number"
+    return "no_estimate"

@@ -2,7 +2,9 @@
 
 Thin by design: samples go into a `Windower`, full windows to a `TrainingWorker` thread,
 and finished runs come back through a queue that a short timer empties to publish
-pidoc/control and pidoc/desired (latched) and the node's status on /diagnostics.
+pidoc/control and pidoc/desired (latched) and the node's status on /diagnostics. With
+`objective = identify` a window's run identifies the plant instead, and what goes out is
+pidoc/model (latched): the network's estimate of mu and least squares' beside it.
 """
 from __future__ import annotations
 
@@ -21,13 +23,14 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.config import ConfigError, PidocConfig
 from pidoc_ros.core.desired import desired_trajectory
+from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.online.windowing import Windower
 from pidoc_ros.online.worker import Job, Outcome, TrainingWorker
 
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
 from .flow import flush
-from .messages import sample_from, trajectory_msg
+from .messages import model_msg, sample_from, trajectory_msg
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
 
@@ -49,7 +52,17 @@ def _span(outcome: Outcome) -> str:
     return f"window {window.index} [t {window.t[0]:.2f}-{window.t[-1]:.2f} s]"
 
 
+def identify_settings(values: dict) -> IdentifySettings | None:
+    """The identification settings from the node's parameters; None for the pidoc objective."""
+    if values["objective"] != "identify":
+        return None
+    return IdentifySettings(values["identify_from"], values["mu_initial"],
+                            values["residual_weight"], values["savgol_window"])
+
+
 def _config_problem(values: dict) -> str | None:
+    if values["savgol_window"] % 2 == 0:
+        return f"savgol_window must be odd (got {values['savgol_window']})"
     try:
         training_config(values)
     except ConfigError as error:
@@ -81,10 +94,17 @@ class PidocNode(Node):
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.TRAINING_TASK)
-        self._control_pub = self.create_publisher(JointTrajectory, graph.CONTROL,
-                                                  graph.LATCHED_QOS)
-        self._desired_pub = self.create_publisher(JointTrajectory, graph.DESIRED,
-                                                  graph.LATCHED_QOS)
+        self._identifying = values["objective"] == "identify"
+        self._model_status = graph.status_name(self.get_fully_qualified_name(),
+                                               graph.MODEL_TASK)
+        if self._identifying:
+            self._results = (self.create_publisher(DiagnosticArray, graph.MODEL,
+                                                   graph.LATCHED_QOS),)
+        else:
+            self._results = (self.create_publisher(JointTrajectory, graph.CONTROL,
+                                                   graph.LATCHED_QOS),
+                             self.create_publisher(JointTrajectory, graph.DESIRED,
+                                                   graph.LATCHED_QOS))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                                       graph.DIAGNOSTICS_QOS)
         self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
@@ -92,9 +112,12 @@ class PidocNode(Node):
         steady_timer(self, COLLECT_PERIOD_S, self._collect)
         steady_timer(self, STATUS_PERIOD_S, self._status)
         cfg = training_config(values)
+        task = (f"identifying mu from the {values['identify_from'].replace('_', ' ')} "
+                f"(from mu = {values['mu_initial']:g}) with a {cfg.layers}x{cfg.neurons} "
+                f"network and least squares" if self._identifying else
+                f"PIDOC {cfg.layers}x{cfg.neurons}, Lam={cfg.amplitude}, lam={cfg.lam}")
         self.get_logger().info(
-            f"PIDOC {cfg.layers}x{cfg.neurons}, Lam={cfg.amplitude}, lam={cfg.lam}, "
-            f"window={values['window']}, hop={values['hop']}; waiting for "
+            f"{task}, window={values['window']}, hop={values['hop']}; waiting for "
             f"{self.resolve_topic_name(graph.CHARGE)}")
 
     def _apply(self, params) -> None:
@@ -115,7 +138,7 @@ class PidocNode(Node):
             values = parameter_values(self, self.PARAMETERS)
             x_initial = window.x[0] if math.isnan(values["x0"]) else values["x0"]
             job = Job(window, training_config(values), float(x_initial), values["warm_start"],
-                      time.monotonic())
+                      time.monotonic(), identify_settings(values))
             skipped = self._worker.submit(job)
             if skipped is not None:
                 self._warn_skipped(skipped, job)
@@ -171,13 +194,12 @@ class PidocNode(Node):
         """True once the readers asked for (`wait_for_readers`) of pidoc/control have matched
         and every reader acknowledged the last trajectories, or ACK_WAIT_S after they went out
         (a stalled reader must not stop the node; that is counted and logged)."""
-        publishers = (self._control_pub, self._desired_pub)
         readers = self.get_parameter("wait_for_readers").value
-        if self._control_pub.get_subscription_count() < readers:
+        if self._results[0].get_subscription_count() < readers:
             self.get_logger().info(f"waiting for {readers} readers of "
-                                   f"{self._control_pub.topic_name}", once=True)
+                                   f"{self._results[0].topic_name}", once=True)
             return False
-        if all(pub.wait_for_all_acked(NO_WAIT) for pub in publishers):
+        if all(pub.wait_for_all_acked(NO_WAIT) for pub in self._results):
             return True
         if time.monotonic() - self._published_at < ACK_WAIT_S:
             return False
@@ -189,18 +211,30 @@ class PidocNode(Node):
 
     def _publish(self, outcome: Outcome) -> None:
         window, result = outcome.job.window, outcome.result
-        self._control_pub.publish(trajectory_msg(window.t, outcome.trajectory, window.index))
-        desired = np.array(desired_trajectory(window.t, outcome.job.cfg.amplitude))
-        self._desired_pub.publish(trajectory_msg(window.t, desired, window.index))
+        if self._identifying:
+            self._results[0].publish(model_msg(self._model_status, window.index, window.t,
+                                               outcome.job.identify.identify_from,
+                                               outcome.estimates))
+        else:
+            self._results[0].publish(trajectory_msg(window.t, outcome.trajectory,
+                                                    window.index))
+            desired = np.array(desired_trajectory(window.t, outcome.job.cfg.amplitude))
+            self._results[1].publish(trajectory_msg(window.t, desired, window.index))
         self._published += 1
         self._published_at = time.monotonic()
         self._last = outcome
-        terms = result.loss_terms
+        terms = ", ".join(f"{name} {value:.4g}" for name, value in result.loss_terms.items())
         self.get_logger().info(
             f"{_span(outcome)}: {result.iterations} iterations, loss {result.final_loss:.6g} "
-            f"(nn {terms['nn']:.4g}, ic {terms['ic']:.3g}, desired {terms['desired']:.4g}), "
-            f"{result.train_time_s:.2f} s training on the {result.kernel} path; published "
-            f"{self._published_at - outcome.job.full_at:.2f} s after the window filled")
+            f"({terms}), {result.train_time_s:.2f} s training on the {result.kernel} path"
+            + "".join(f"; {graph.MODEL_ESTIMATES[source]} "
+                      + (f"{estimate.mu:.6g}" if estimate else "none")
+                      for source, estimate in (outcome.estimates or {}).items())
+            + f"; published {self._published_at - outcome.job.full_at:.2f} s after the "
+            "window filled")
+        if outcome.least_squares_problem:
+            self.get_logger().warning(f"{_span(outcome)}: no least-squares estimate: "
+                                      f"{outcome.least_squares_problem}")
 
     def _status(self) -> None:
         training, progress = self._worker.training()
@@ -254,6 +288,10 @@ class PidocNode(Node):
                           **{f"loss_{k}": v for k, v in result.loss_terms.items()},
                           train_time_s=result.train_time_s, kernel=result.kernel,
                           device=result.device)
+        if last.estimates is not None:
+            pinn, least_squares = last.estimates["pinn"], last.estimates["least_squares"]
+            values.update(mu_estimate=pinn.mu, mu_estimate_least_squares=(
+                least_squares.mu if least_squares is not None else math.nan))
         return values
 
     def _level(self, values: dict) -> tuple[str, str]:

@@ -7,7 +7,11 @@ import math
 
 from pidoc_ros.core.config import SETTINGS
 from pidoc_ros.core.control import LAWS, Gains
+from pidoc_ros.core.identification import CHANNELS, RESIDUAL_WEIGHT, SAVGOL_WINDOW
 from pidoc_ros.core.settings import Setting
+
+OBJECTIVES = ("pidoc", "identify")
+MU_SOURCES = ("parameter", "pinn", "least_squares")
 
 # the nodes' default names; `-r __node:=...` renames one
 SIM_NODE, PIDOC_NODE, MONITOR_NODE = "vdp_sim", "pidoc", "pidoc_monitor"
@@ -25,6 +29,8 @@ SIM_PARAMETERS = [
             lower=0.0, read_only=True),
     SETTINGS["noise"].replace(help="relative Gaussian noise on the published charge, "
                                    "x (1 + noise N(0, 1))"),
+    Setting("noise_current", 0.0, "relative Gaussian noise on the published current, "
+            "x' (1 + noise_current N(0, 1))", lower=0.0),
     Setting("seed", 0, "seed of the noise", lower=0, read_only=True),
     Setting("wait_for_subscribers", 0, "hold the first step until this many subscribers of "
             "the charge samples have matched", lower=0, read_only=True),
@@ -59,6 +65,18 @@ PIDOC_PARAMETERS = [
     Setting("warm_start", True, "start each window from the previous window's weights"),
     Setting("wait_for_readers", 0, "hold the trained windows until this many readers of "
             "pidoc/control have matched, so that each gets every window", lower=0),
+    Setting("objective", "pidoc", "pidoc: the published method; identify: fit the window "
+            "under the plant's equation and learn its mu (docs/identification.md)",
+            choices=OBJECTIVES, read_only=True),
+    Setting("identify_from", CHANNELS[0], "what identify fits: charge_and_current (both "
+            "published channels) or charge (the current treated as unmeasured)",
+            choices=CHANNELS),
+    Setting("mu_initial", 1.0, "identify: the estimate of mu the first window starts from "
+            "(later windows start from the last one, with warm_start)", lower=0.0),
+    Setting("residual_weight", RESIDUAL_WEIGHT, "identify: weight of the plant's residual "
+            "against the data term (docs/identification.md)", lower=0.0, lower_open=True),
+    Setting("savgol_window", SAVGOL_WINDOW, "identify: samples in the Savitzky-Golay filter "
+            "of the least-squares estimator (odd, >= 5)", lower=5),
     SAMPLE_BOUND,
 ]
 
@@ -83,6 +101,14 @@ CONTROLLER_PARAMETERS = [
     Setting("u_max", Gains.u_max, "saturation |u| <= u_max; 0 = none", lower=0.0),
     Setting("reference_topic", "pidoc/control", "the JointTrajectory followed when "
             "reference = trajectory", read_only=True),
+    Setting("mu_source", "parameter", "where mu_model comes from: parameter (mu_model as "
+            "set), or pinn / least_squares: pidoc's latest estimate on model_topic, from the "
+            "next sample on", choices=MU_SOURCES),
+    Setting("model_topic", "pidoc/model", "the identified models read when mu_source is "
+            "pinn or least_squares", read_only=True),
+    Setting("model_mu_limit", 10.0, "estimates of mu above this (or negative, or not "
+            "finite) are refused and counted; 10 x pidoc's default mu_initial", lower=0.0,
+            lower_open=True),
     Setting("wait_for_readers", 1, "take samples only once this many readers of vdp/command "
             "have matched (the simulator, and any recorder that needs every command), and "
             "hold the commands, in order, while fewer are", lower=1),

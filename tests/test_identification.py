@@ -1,0 +1,177 @@
+"""Identifying mu: the network's residual and its gradient on both paths, the offline fit, and
+the least-squares baseline against closed forms."""
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.integrate import odeint
+from test_network import autograd_derivatives
+
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.identification import forcing_at_samples, least_squares_mu
+from pidoc_ros.core.inverse import IdentifyProblem
+from pidoc_ros.core.plant import simulate, vdp_rhs
+from pidoc_ros.core.training import TrainingDiverged, train
+
+MU = 1.5
+
+
+def forced_window(n=1000, duration=10.0, mu=MU):
+    """odeint of the circuit under a known smooth force u(t) = 0.8 sin 1.7 t; each sample's
+    effort is u at the middle of the step that ended at it, as the simulator reports the
+    force it held over that step."""
+    t = np.linspace(0.0, duration, n)
+
+    def force(time):
+        return 0.8 * np.sin(1.7 * time)
+
+    states = odeint(lambda s, time: vdp_rhs(time, s, mu, force(time)), [1.0, 0.0], t,
+                    rtol=1e-10, atol=1e-12)
+    middles = np.concatenate([[t[0]], 0.5 * (t[:-1] + t[1:])])
+    return t, states[:, 0], states[:, 1], force(middles)
+
+
+def small_problem(identify_from="charge_and_current", dtype="float64", layers=2, neurons=6):
+    t, x, v, effort = forced_window(n=60, duration=6.0)
+    cfg = PidocConfig(layers=layers, neurons=neurons, dtype=dtype)
+    return IdentifyProblem(cfg, t, x, v, effort, identify_from=identify_from, mu_initial=1.2,
+                           residual_weight=0.7)
+
+
+def textbook_loss(problem, params):
+    """The same loss by the textbook route: nested autograd for x' and x''."""
+    x, x_dot, x_ddot = autograd_derivatives(problem.net, params[:-1],
+                                            torch.from_numpy(problem.t))
+    mu = params[-1]
+    data = torch.mean((x - problem._x_data) ** 2)
+    if problem.identify_from == "charge_and_current":
+        data = data + torch.mean((x_dot - problem._x_dot_data) ** 2)
+    residual = x_ddot - mu * (1.0 - x * x) * x_dot + x - problem._u
+    return data + problem.residual_weight * torch.mean(residual ** 2)
+
+
+@pytest.mark.parametrize("identify_from", ["charge_and_current", "charge"])
+def test_loss_and_mu_gradient_match_autograd_and_finite_differences(identify_from,
+                                                                     network_path):
+    problem = small_problem(identify_from)
+    generator = torch.Generator().manual_seed(3)
+    params = problem.initial_parameters()
+    params = params + 0.2 * torch.randn(params.shape, generator=generator, dtype=params.dtype)
+    loss, grad = problem.loss_and_grad(params.numpy())
+
+    reference = params.clone().requires_grad_(True)
+    textbook = textbook_loss(problem, reference)
+    (textbook_grad,) = torch.autograd.grad(textbook, reference)
+    assert loss == pytest.approx(float(textbook.detach()), rel=1e-12)
+    np.testing.assert_allclose(grad, textbook_grad.numpy(), rtol=1e-9, atol=1e-11)
+
+    step = 1e-6
+    for index in (-1, 0, len(grad) // 2):              # mu_hat, a first weight, a middle one
+        up, down = params.clone(), params.clone()
+        up[index] += step
+        down[index] -= step
+        central = (float(problem.loss(up)) - float(problem.loss(down))) / (2 * step)
+        assert grad[index] == pytest.approx(central, rel=1e-6, abs=1e-9)
+
+
+def test_mu_gradient_is_the_residual_closed_form(network_path):
+    """dL/dmu = -2 w mean(R (1 - x^2) x')."""
+    problem = small_problem()
+    params = problem.initial_parameters()
+    _, grad = problem.loss_and_grad(params.numpy())
+    x, x_dot, x_ddot = problem.trajectory(params)
+    mu = float(params[-1])
+    residual = x_ddot - mu * (1 - x ** 2) * x_dot + x - problem._u.numpy()
+    expected = -2.0 * problem.residual_weight * np.mean(residual * (1 - x ** 2) * x_dot)
+    assert grad[-1] == pytest.approx(expected, rel=1e-10)
+
+
+def test_the_network_identifies_mu_offline_on_clean_forced_data():
+    t, x, v, effort = forced_window()
+    cfg = PidocConfig(layers=3, neurons=20, dtype="float64", max_iter=1500, threads=1)
+    problem = IdentifyProblem(cfg, t, x, v, effort, mu_initial=1.0)
+    result = train(problem)
+    estimate = problem.estimate(result.theta)
+    assert abs(estimate.mu - MU) / MU <= 0.005, (estimate, result.stop_reason)
+    assert estimate.residual_rms < 0.05
+
+
+def test_a_free_window_is_identified_too():
+    """u = 0: the free plant's own oscillation excites (1 - x^2) x' enough."""
+    t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 1000))
+    cfg = PidocConfig(layers=3, neurons=20, dtype="float64", max_iter=1500, threads=1)
+    problem = IdentifyProblem(cfg, t, x, v, np.zeros_like(t), mu_initial=1.0)
+    estimate = problem.estimate(train(problem).theta)
+    assert abs(estimate.mu - MU) / MU <= 0.005, estimate
+    # the relaxation oscillation's sharp turns bias the filters' cubics: 0.62% at 51 samples
+    least_squares = least_squares_mu(t, x, v, np.zeros_like(t))
+    assert abs(least_squares.mu - MU) / MU <= 0.01, least_squares
+
+
+def test_a_diverging_identification_raises():
+    t, x, v, effort = forced_window(n=50, duration=5.0)
+    cfg = PidocConfig(layers=1, neurons=4, dtype="float32", max_iter=20)
+    problem = IdentifyProblem(cfg, t, 1e25 * x, v, effort)      # x^2 overflows float32
+    with pytest.raises(TrainingDiverged):
+        train(problem)
+
+
+@pytest.mark.parametrize("identify_from, tolerance", [("charge_and_current", 1e-5),
+                                                      ("charge", 3e-4)])
+def test_least_squares_is_exact_on_a_closed_form_trajectory(identify_from, tolerance):
+    """x = 1.7 sin(0.9 t) + 0.3 cos(2.1 t), u = x'' - mu (1 - x^2) x' + x exactly: any x is
+    the circuit's under its own force, and the estimate must return mu, to the filters'
+    truncation error (x'' from the charge is a cubic's second derivative: 1.4e-4 here)."""
+    t = np.linspace(0.0, 20.0, 2001)
+    x = 1.7 * np.sin(0.9 * t) + 0.3 * np.cos(2.1 * t)
+    x_dot = 1.53 * np.cos(0.9 * t) - 0.63 * np.sin(2.1 * t)
+    x_ddot = -1.377 * np.sin(0.9 * t) - 1.323 * np.cos(2.1 * t)
+    u = x_ddot - MU * (1 - x ** 2) * x_dot + x
+    # efforts whose centred means are u at the samples: e_{k+1} = 2 u_k - e_k
+    effort = np.empty_like(u)
+    effort[0] = u[0]
+    for k in range(u.size - 1):
+        effort[k + 1] = 2 * u[k] - effort[k]
+    np.testing.assert_allclose(forcing_at_samples(effort)[:-1], u[:-1], atol=1e-9)
+    estimate = least_squares_mu(t, x, x_dot, effort, identify_from, savgol_window=21)
+    assert estimate.mu == pytest.approx(MU, rel=tolerance)
+    assert estimate.standard_error < tolerance
+    assert estimate.residual_rms < 20 * tolerance
+
+
+def test_least_squares_is_the_normal_equation():
+    """With exact derivatives handed in (a cubic through every filter window), the estimate
+    is <phi, y> / <phi, phi> over the inner samples."""
+    rng = np.random.default_rng(1)
+    t = np.linspace(0.0, 1.0, 201)
+    x = 0.2 + 0.5 * t - 0.4 * t ** 2 + 0.3 * t ** 3
+    x_dot = 0.5 - 0.8 * t + 0.9 * t ** 2
+    x_ddot = -0.8 + 1.8 * t
+    effort = rng.normal(size=t.size)
+    u = forcing_at_samples(effort)
+    phi, y = (1 - x ** 2) * x_dot, x_ddot + x - u
+    inner = slice(10, t.size - 10)
+    expected = (phi[inner] @ y[inner]) / (phi[inner] @ phi[inner])
+    estimate = least_squares_mu(t, x, x_dot, effort, "charge", savgol_window=21)
+    assert estimate.mu == pytest.approx(expected, rel=1e-9)
+    residual = y[inner] - expected * phi[inner]
+    assert estimate.standard_error == pytest.approx(
+        math.sqrt(residual @ residual / (residual.size - 1) / (phi[inner] @ phi[inner])),
+        rel=1e-9)
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"savgol_window": 20}, "odd"), ({"savgol_window": 3}, "odd and >= 5"),
+    ({"identify_from": "voltage"}, "identify_from must be one of"),
+])
+def test_least_squares_refuses_bad_settings(bad, message):
+    t = np.linspace(0.0, 10.0, 500)
+    with pytest.raises(ValueError, match=message):
+        least_squares_mu(t, np.sin(t), np.cos(t), np.zeros_like(t), **bad)
+
+
+def test_least_squares_needs_a_window_longer_than_its_filter():
+    t = np.linspace(0.0, 1.0, 60)
+    with pytest.raises(ValueError, match="at least 2 x savgol_window"):
+        least_squares_mu(t, np.sin(t), np.cos(t), np.zeros_like(t), savgol_window=51)

@@ -1,0 +1,96 @@
+"""pidoc with objective = identify, as real processes: a simulator with mu = 1.5 feeds it,
+pidoc/model carries both estimates per window, the status carries them too, and a window
+whose identification diverges publishes nothing and is an ERROR while the node goes on."""
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph import Listener, listening, start_node, statuses, stop_cleanly
+from sensor_msgs.msg import JointState
+
+from pidoc_ros.core.plant import simulate
+from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, RESULT_READER_QOS, SAMPLE_QOS
+from pidoc_ros.ros.messages import seconds, to_time
+
+MU, DT, WINDOW = 1.5, 0.01, 400
+IDENTIFY = {"objective": "identify", "layers": 2, "neurons": 16, "dtype": "float64",
+            "max_iter": 400, "window": WINDOW, "hop": WINDOW, "threads": 1}
+
+
+def model_values(msg):
+    return {pair.key: pair.value for status in msg.status for pair in status.values}
+
+
+@pytest.fixture
+def listener():
+    with listening((DiagnosticArray, "/pidoc/model", RESULT_READER_QOS),
+                   (DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)) as node:
+        yield node
+
+
+def test_each_window_is_identified_by_both_estimators(listener):
+    processes = {"pidoc": start_node("pidoc", wait_for_readers=1, **IDENTIFY)}
+    processes["vdp_sim"] = start_node("vdp_sim", mu=MU, real_time_factor=0.0, dt=DT,
+                                      duration=(2 * WINDOW - 1) * DT, wait_for_subscribers=1)
+    try:
+        messages = listener.wait_for(lambda m: len(m["/pidoc/model"]) >= 2, 120,
+                                     "two identified windows")
+        for number, msg in enumerate(messages["/pidoc/model"][:2]):
+            values = model_values(msg)
+            assert msg.header.frame_id == f"window_{number}"
+            assert seconds(msg.header.stamp) == pytest.approx(number * WINDOW * DT, abs=1e-9)
+            assert values["identify_from"] == "charge_and_current"
+            assert int(values["samples"]) == WINDOW
+            # the free plant from (1, 0), clean: least squares is near exact; the small
+            # network of this test less so, but it has found the plant
+            assert abs(float(values["mu_least_squares"]) - MU) / MU < 0.01, values
+            assert abs(float(values["mu_pinn"]) - MU) / MU < 0.1, values
+            assert float(values["mu_least_squares_standard_error"]) > 0
+            assert math.isfinite(float(values["mu_pinn_residual_rms"]))
+        last = listener.wait_for(
+            lambda m: any(s.get("windows_published") == "2" and "mu_estimate" in s
+                          for s in statuses(m, "pidoc: training")), 30,
+            "the status with both windows")
+        status = [s for s in statuses(last, "pidoc: training")
+                  if s.get("windows_published") == "2"][-1]
+        final = model_values(messages["/pidoc/model"][1])
+        assert float(status["mu_estimate"]) == pytest.approx(float(final["mu_pinn"]), rel=1e-5)
+        assert float(status["mu_estimate_least_squares"]) == pytest.approx(
+            float(final["mu_least_squares"]), rel=1e-5)
+    finally:
+        stop_cleanly(processes)
+
+
+def test_a_diverging_window_publishes_nothing_and_the_next_is_identified(listener):
+    """Samples of 1e25 are within this pidoc's sample_bound, and overflow float32."""
+    window = 60
+    processes = {"pidoc": start_node("pidoc", objective="identify", layers=1, neurons=4,
+                                     max_iter=50, window=window, hop=window,
+                                     sample_bound=1e30, savgol_window=11)}
+    publisher_node = Listener("test_samples")
+    publisher = publisher_node.node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
+    try:
+        listener.wait_for(lambda m: publisher.get_subscription_count() >= 1, 30,
+                          "pidoc to subscribe")
+        t, x, v = simulate(MU, 1.0, 0.0, DT * np.arange(2 * window))
+        for k in range(2 * window):
+            scale = 1e25 if k < window else 1.0
+            msg = JointState(name=["vdp"], position=[scale * x[k]], velocity=[v[k]],
+                             effort=[0.0])
+            msg.header.stamp = to_time(t[k])
+            publisher.publish(msg)
+            if k == window - 1:
+                listener.wait_for(lambda m: any(s.get("windows_failed") == "1"
+                                                for s in statuses(m, "pidoc: training")),
+                                  60, "the diverged window to be counted")
+        messages = listener.wait_for(lambda m: len(m["/pidoc/model"]) >= 1, 60,
+                                     "the next window's model")
+        assert messages["/pidoc/model"][0].header.frame_id == "window_1"
+        failed = [array for array in messages["/diagnostics"] for s in array.status
+                  if s.name == "pidoc: training" and s.level == b"\x02"]
+        assert failed and "window 0 failed: TrainingDiverged" in failed[0].status[0].message
+        assert processes["pidoc"].poll() is None
+    finally:
+        publisher_node.close()
+        stop_cleanly(processes)
