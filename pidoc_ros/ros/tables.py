@@ -109,6 +109,14 @@ CONTROLLER_PARAMETERS = [
     Setting("model_mu_limit", 10.0, "estimates of mu above this (or negative, or not "
             "finite) are refused and counted; 10 x pidoc's default mu_initial", lower=0.0,
             lower_open=True),
+    Setting("wait_for_model", 0, "with mu_source pinn or least_squares: hold the answer to "
+            "every this-many-th sample until a new estimate has come (or model_wait_timeout "
+            "has passed), so that in lock-step each window's model is in force from the "
+            "sample that ends it, whatever the identification takes; 0 = never wait",
+            lower=0),
+    Setting("model_wait_timeout", 120.0, "wall seconds an answer waits for a model; past it "
+            "the model in use answers, counted as model_waits_timed_out", lower=0.0,
+            lower_open=True),
     Setting("wait_for_readers", 1, "take samples only once this many readers of vdp/command "
             "have matched (the simulator, and any recorder that needs every command), and "
             "hold the commands, in order, while fewer are", lower=1),
