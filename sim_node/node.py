@@ -1,7 +1,9 @@
 """`vdp_sim`: the van der Pol circuit as a ROS 2 node.
 
 Steps the plant by `dt` of simulated time, paced by `real_time_factor`, and publishes one
-vdp/charge sample per step and the simulated time on /clock. The applied force is a
+vdp/charge sample per step (the charge and current as measured: `noise`, `noise_current`),
+its noise-free state on vdp/truth with the same stamp (for evaluation only), and the
+simulated time on /clock. The applied force is a
 controller's vdp/command plus the external vdp/force (each a zero-order hold, back to 0 when
 none has come for `force_timeout`). With `lockstep` the step after sample k waits for the
 command stamped with sample k's time (up to `lockstep_timeout`, then the last command is held
@@ -10,7 +12,7 @@ and counted as missed). The service vdp_sim/reset starts a new episode from (x0,
 Nothing it is sent stops it: forces and commands beyond `force_limit` (or not finite, or
 without the joint) are refused and counted, and a step the integrator fails on is taken again
 from the state before it, without the inputs that made it fail. A reader that cannot keep up
-holds stepping back (`flow`) rather than losing samples; that is counted too.
+holds stepping back (`flow`) rather than losing samples or their truth; that is counted too.
 """
 from __future__ import annotations
 
@@ -53,6 +55,7 @@ class VdpSim(Node):
         self.add_post_set_parameters_callback(self._apply)
         p = parameter_values(self, self.PARAMETERS)
         self._dt, self._duration, self._noise = p["dt"], p["duration"], p["noise"]
+        self._noise_current = p["noise_current"]
         self._initial = (p["x0"], p["v0"])
         self._rng = np.random.default_rng(p["seed"])
         self._force_timeout, self._force_limit = p["force_timeout"], p["force_limit"]
@@ -62,14 +65,19 @@ class VdpSim(Node):
         self._forces_rejected = self._commands_rejected = self._commands_missed = 0
         self._commands_received = self._commands_unmatched = self._episodes = 0
         self._integrator_failures, self._last_failure = 0, ""
-        self._held_back, self._held_back_s = 0, 0.0     # publish attempts a full reader refused
-        self._unsent: JointState | None = None          # the sample a full reader held back
+        # publish attempts a full reader refused, of vdp/charge and of vdp/truth
+        self._held_back = self._truth_held_back = 0
+        self._held_back_s = 0.0
+        self._unsent: list = []     # (publisher, message): this step's, not yet out, in order
         self._problems = Rises()
         self._waiting_for = p["wait_for_subscribers"]
         self._start_episode(p["mu"])
 
         self._status_name = graph.status_name(self.get_fully_qualified_name(), graph.PLANT_TASK)
         self._clock_pub = self.create_publisher(Clock, graph.CLOCK, graph.CLOCK_QOS)
+        # the truth first: a reader that subscribes to it before vdp/charge has it matched
+        # before a first sample can go (`wait_for_subscribers` counts vdp/charge's)
+        self._truth_pub = self.create_publisher(JointState, graph.TRUTH, graph.SAMPLE_QOS)
         self._charge_pub = self.create_publisher(JointState, graph.CHARGE, graph.SAMPLE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                                       graph.DIAGNOSTICS_QOS)
@@ -93,7 +101,7 @@ class VdpSim(Node):
         self._clock_step = -1               # the step whose time /clock last carried
         self._answered = None               # lock-step: the stamp waited for, and since when
         self._finished = False
-        self._unsent = None
+        self._unsent = []
         self._reported = (time.monotonic(), 0)
         self._set_pacing(self.get_parameter("real_time_factor").value)
 
@@ -116,6 +124,8 @@ class VdpSim(Node):
                 self._stepper.mu = param.value
             elif param.name == "noise":
                 self._noise = param.value
+            elif param.name == "noise_current":
+                self._noise_current = param.value
             elif param.name == "real_time_factor":
                 self._set_pacing(param.value)
             elif param.name == "force_timeout":
@@ -211,7 +221,7 @@ class VdpSim(Node):
     def _advance(self) -> bool:
         """The next sample, while the duration allows; False once stepping has stopped, or
         while a reader holds the last one back."""
-        if self._unsent is not None:
+        if self._unsent:
             return self._send_unsent()
         if self._duration_reached():
             self._finished = True
@@ -261,12 +271,14 @@ class VdpSim(Node):
             except RuntimeError as error:
                 self._refuse_inputs(error)
                 return False
-        t = self._step * self._dt
+        stamp = to_time(self._step * self._dt)
         x, x_dot = self._stepper.state
+        # the charge's draw first, and the current's only with noise_current > 0: with noise
+        # alone the samples are those of the batch run's add_relative_noise, draw for draw
         charge = float(add_relative_noise(x, self._noise, self._rng))
-        self._unsent = JointState(name=[graph.JOINT], position=[charge], velocity=[x_dot],
-                                  effort=[force])
-        self._unsent.header.stamp = to_time(t)
+        current = float(add_relative_noise(x_dot, self._noise_current, self._rng))
+        self._unsent = [(self._truth_pub, _sample(stamp, x, x_dot, force)),
+                        (self._charge_pub, _sample(stamp, charge, current, force))]
         return self._send_unsent()
 
     def _refuse_inputs(self, error: RuntimeError) -> None:
@@ -279,16 +291,24 @@ class VdpSim(Node):
                                 "failures so far)")
 
     def _send_unsent(self) -> bool:
-        started = time.monotonic()
-        if not try_publish(self._charge_pub, self._unsent):
-            self._held_back += 1
-            self._held_back_s += time.monotonic() - started
-            self.get_logger().warning(
-                f"a reader of {self._charge_pub.topic_name} is not taking samples (its queue "
-                f"is full); stepping waits for it (held back {self._held_back_s:.1f} s so far)",
-                throttle_duration_sec=LOG_THROTTLE_S)
-            return False
-        self._unsent = None
+        """This step's truth, then its sample; what a full reader refuses waits, in order.
+        The step is taken when the sample is out, with its truth out before it (a lock-step
+        controller answers the sample: nothing of the step is left then)."""
+        while self._unsent:
+            publisher, msg = self._unsent[0]
+            started = time.monotonic()
+            if not try_publish(publisher, msg):
+                if publisher is self._charge_pub:
+                    self._held_back += 1
+                else:
+                    self._truth_held_back += 1
+                self._held_back_s += time.monotonic() - started
+                self.get_logger().warning(
+                    f"a reader of {publisher.topic_name} is not taking samples (its queue is "
+                    f"full); stepping waits for it (held back {self._held_back_s:.1f} s so "
+                    "far)", throttle_duration_sec=LOG_THROTTLE_S)
+                return False
+            self._unsent.pop(0)
         self._step += 1
         return True
 
@@ -307,7 +327,8 @@ class VdpSim(Node):
                   "commands_unmatched": self._commands_unmatched, "lockstep": self._lockstep,
                   "episode": self._episodes, "integrator_failures": self._integrator_failures,
                   "last_integrator_failure": self._last_failure,
-                  "held_back": self._held_back, "held_back_s": self._held_back_s}
+                  "held_back": self._held_back, "truth_held_back": self._truth_held_back,
+                  "held_back_s": self._held_back_s}
         self._diagnostics_pub.publish(diagnostic_array(
             self._time_reached(),
             [diagnostic_status(self._status_name, *self._level(state), values)]))
@@ -317,13 +338,13 @@ class VdpSim(Node):
         refused or a reader held stepping back since then, OK otherwise."""
         new = self._problems.since_last(self._integrator_failures,
                                         self._forces_rejected + self._commands_rejected,
-                                        self._held_back)
+                                        self._held_back + self._truth_held_back)
         if new[0]:
             return "ERROR", f"{state}; integrator failed: {self._last_failure}"
         if new[1]:
             return "WARN", f"{state}; {new[1]} forces or commands refused"
         if new[2]:
-            return "WARN", f"{state}; held back by a reader of vdp/charge"
+            return "WARN", f"{state}; held back by a reader of vdp/charge or vdp/truth"
         return "OK", state
 
     def _report(self, now: float) -> None:
@@ -338,8 +359,14 @@ class VdpSim(Node):
         """Every sample and the last status taken by their readers before the node goes (a
         demo reports the final count from that status)."""
         self._status()
-        flush(self._charge_pub, self._diagnostics_pub)
+        flush(self._charge_pub, self._truth_pub, self._diagnostics_pub)
         return EXIT_OK
+
+
+def _sample(stamp, x: float, x_dot: float, u: float) -> JointState:
+    msg = JointState(name=[graph.JOINT], position=[x], velocity=[x_dot], effort=[u])
+    msg.header.stamp = stamp
+    return msg
 
 
 def main(args=None) -> int:

@@ -514,8 +514,11 @@ class TestPlantInputs:
         ("force_limit", math.inf, "force_limit: must be a finite number > 0 (got inf)"),
         ("x0", 2.0, "read-only parameter: x0"),
         ("real_time_factor", -1.0, "Parameter real_time_factor out of range"),
+        ("noise_current", -0.1, "Parameter noise_current out of range"),
+        ("noise_current", math.nan, "Parameter noise_current out of range"),
     ], ids=["force_limit_zero", "force_limit_negative", "force_limit_inf",
-            "x0_read_only", "real_time_factor_negative"])
+            "x0_read_only", "real_time_factor_negative", "noise_current_negative",
+            "noise_current_nan"])
     def test_a_value_set_at_run_time_is_refused_and_the_sim_goes_on(self, plant, name, value,
                                                                      reason):
         assert_refused_at_run_time(plant.client, name, value, reason)
@@ -532,6 +535,8 @@ STARTUP_CASES = [pytest.param(node, args, yaml, expected, id=id) for
      "Parameter force_limit out of range"),
     ("sim_lockstep_not_a_boolean", "vdp_sim", ["-p", "lockstep:=maybe"], None,
      "expecting type 'BOOL'"),
+    ("sim_noise_current_negative", "vdp_sim", ["-p", "noise_current:=-0.05"], None,
+     "Parameter noise_current out of range"),
     ("pidoc_sample_bound_zero", "pidoc", ["-p", "sample_bound:=0.0"], None,
      "sample_bound: must be a finite number > 0 (got 0.0)"),
     ("monitor_sample_bound_negative", "pidoc_monitor", ["-p", "sample_bound:=-1.0"], None,
@@ -540,6 +545,10 @@ STARTUP_CASES = [pytest.param(node, args, yaml, expected, id=id) for
      "sample_bound"),
     ("controller_wait_for_readers_zero", "vdp_controller", ["-p", "wait_for_readers:=0"],
      None, "Parameter wait_for_readers out of range"),
+    ("controller_mu_source_unknown", "vdp_controller", ["-p", "mu_source:=kalman"], None,
+     "mu_source: must be one of parameter, pinn, least_squares (got 'kalman')"),
+    ("controller_model_mu_limit_zero", "vdp_controller", ["-p", "model_mu_limit:=0.0"], None,
+     "model_mu_limit: must be a finite number > 0 (got 0.0)"),
     ("params_file_window_a_double", "pidoc", [], "pidoc:\n  ros__parameters:\n"
      "    window: 3.5\n", "of type 'DOUBLE', expecting type 'INTEGER'"),
     ("params_file_kp_a_list", "vdp_controller", [], "vdp_controller:\n  ros__parameters:\n"

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from pidoc_ros.core.files import from_json
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -41,6 +43,9 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
     assert free["reference_missing"] == SAMPLES                # nothing trained yet
     for episode in episodes:
         assert episode["samples"] == SAMPLES and episode["commands_missed"] == 0
+        # no noise: the truth of every sample came, and is what was measured
+        assert episode["true_plant_rmse_x"] == episode["plant_rmse_x"]
+        assert episode["true_plant_max_abs_error"] == episode["plant_max_abs_error"]
         assert episode["training"]["iterations"] <= 50         # PIDOC trained on every episode
     for episode in controlled:
         # the plant follows what PIDOC published, whatever that is against Lam sin t
@@ -64,13 +69,19 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
 def test_compare_runs_its_rows_side_by_side_and_writes_the_table(tmp_path):
     rows = "uncontrolled,feedback_linearization,pidoc_paper"
     done = _run(["pidoc_ros.cli.compare", "--rows", rows, "--episodes", "1", "--samples",
-                 str(SAMPLES), *SMALL_PIDOC, "--jobs", "2", "--output-dir", str(tmp_path),
-                 "--domain-id", _domain(3)])
+                 str(SAMPLES), *SMALL_PIDOC, "--seeds", "2", "--jobs", "2",
+                 "--output-dir", str(tmp_path), "--domain-id", _domain(3)])
     assert "| desired + feedback_linearization | 0 |" in done.stdout
     table = (tmp_path / "table.md").read_text()
     assert sum(line.startswith("| ") for line in table.splitlines()) == 1 + 3   # header, rows
-    results = {r["row"]: r for r in from_json((tmp_path / "comparison.json").read_text())["rows"]}
-    assert all(r["outcome"] == "done" for r in results.values())
+    runs = from_json((tmp_path / "comparison.json").read_text())["rows"]
+    assert [run["seed"] for run in runs["pidoc_paper"]] == [0, 1]
+    assert all(run["outcome"] == "done" for row in runs.values() for run in row)
+    # a row with a network: the median over its seeds, with the min-max beside it
+    seeded = [100 * run["episodes"][0]["plant_rmse_x"] / AMPLITUDE for run in runs["pidoc_paper"]]
+    line = next(line for line in table.splitlines() if "(2 seeds)" in line)
+    assert f"| {np.median(seeded):.3g}% ({min(seeded):.3g}-{max(seeded):.3g}) |" in line
+    results = {name: row[0] for name, row in runs.items()}
     uncontrolled = results["uncontrolled"]["episodes"][0]
     tracked = results["feedback_linearization"]["episodes"][0]
     pidoc = results["pidoc_paper"]["episodes"]
@@ -82,6 +93,8 @@ def test_compare_runs_its_rows_side_by_side_and_writes_the_table(tmp_path):
     for result in results.values():
         assert all(e["commands_missed"] == 0 and e["samples"] == SAMPLES
                    for e in result["episodes"])
+    arrays = np.load(tmp_path / results["feedback_linearization"]["directory"] / "episodes.npz")
+    assert arrays["x_true_0"].tolist() == arrays["x_0"].tolist()          # no noise
     assert (tmp_path / "comparison.png").stat().st_size > 0
 
 

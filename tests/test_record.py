@@ -17,8 +17,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.cli.processes import STOP_GRACE_S, tie_to_parent
 from pidoc_ros.cli.record import TYPESTORE
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, FORCE_QOS, LATCHED_QOS
-from pidoc_ros.ros.messages import nanoseconds, trajectory_msg
+from pidoc_ros.ros.messages import nanoseconds, to_time, trajectory_msg
 
 DT, DURATION = 0.01, 15.0
 SAMPLES = int(round(DURATION / DT)) + 1
@@ -47,14 +48,16 @@ def trajectory() -> JointTrajectory:
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    """A latched trajectory published before the recorder starts, the simulator at full speed
-    that waits for it, and forces on a topic that appears once the samples are all out; the
-    simulator stopped, then the recorder."""
+    """A latched trajectory and a latched model published before the recorder starts, the
+    simulator at full speed that waits for it, and forces on a topic that appears once the
+    samples are all out; the simulator stopped, then the recorder."""
     bag = tmp_path_factory.mktemp("record") / "bag"
     listener = Listener("record_test")
     listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
     latched = listener.node.create_publisher(JointTrajectory, "/pidoc/control", LATCHED_QOS)
     latched.publish(trajectory())
+    model = listener.node.create_publisher(DiagnosticArray, "/pidoc/model", LATCHED_QOS)
+    model.publish(model_array())
     started = time.time_ns()
     processes = {"pidoc_record": recorder(str(bag))}
     try:
@@ -67,7 +70,7 @@ def recording(tmp_path_factory):
         wait_until(lambda: forces.get_subscription_count() >= 2, "the recorder on /vdp/force")
         for value in FORCES:
             forces.publish(Float64(data=value))
-        for publisher in (latched, forces):
+        for publisher in (latched, model, forces):
             assert publisher.wait_for_all_acked(Duration(seconds=WAIT_S))
         sim = stop(processes.pop("vdp_sim"), timeout=sum(STOP_GRACE_S))
         code, output = stop(processes.pop("pidoc_record"), timeout=sum(STOP_GRACE_S))
@@ -81,6 +84,11 @@ def recording(tmp_path_factory):
         for process in processes.values():
             stop(process)
         listener.close()
+
+
+def model_array() -> DiagnosticArray:
+    return diagnostic_array(to_time(0.0), [diagnostic_status(
+        "pidoc: model", "OK", "identified", {"mu_pinn": repr(1.25)})])
 
 
 def read_back(bag):
@@ -99,9 +107,10 @@ def test_the_recorder_and_the_simulator_stop_cleanly(recording):
         assert "Traceback" not in output, output
 
 
-def test_every_sample_the_simulator_published_is_in_the_bag_in_order(recording):
+@pytest.mark.parametrize("topic", ["/vdp/charge", "/vdp/truth"])
+def test_every_sample_the_simulator_published_is_in_the_bag_in_order(recording, topic):
     messages, _ = read_back(recording["bag"])
-    samples = [msg for _, _, msg in messages["/vdp/charge"]]
+    samples = [msg for _, _, msg in messages[topic]]
     # the simulator's last status, in the bag too: it was stopped before the recorder
     plant = [status_values(s) for _, _, array in messages["/diagnostics"] for s in array.status
              if s.name == "vdp_sim: plant"]
@@ -131,12 +140,17 @@ def test_a_latched_topic_and_one_that_appears_later_are_recorded_as_published(re
     assert deserialize_message(data, JointTrajectory) == trajectory()
     assert len(control.points) == 50 and control.joint_names == ["vdp"]
     assert [msg.data for _, _, msg in messages["/vdp/force"]] == list(FORCES)
+    [(_, data, _)] = messages["/pidoc/model"]
+    assert deserialize_message(data, DiagnosticArray) == model_array()
     assert "/vdp/command" not in messages and "/pidoc/desired" not in messages    # no publisher
 
 
 def test_each_topic_keeps_its_type_and_the_qos_its_publishers_offered(recording):
     _, connections = read_back(recording["bag"])
     expected = {"/vdp/charge": ("sensor_msgs/msg/JointState", "reliable", "volatile"),
+                "/vdp/truth": ("sensor_msgs/msg/JointState", "reliable", "volatile"),
+                "/pidoc/model": ("diagnostic_msgs/msg/DiagnosticArray", "reliable",
+                                 "transient_local"),
                 "/pidoc/control": ("trajectory_msgs/msg/JointTrajectory", "reliable",
                                    "transient_local"),
                 "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "reliable",
@@ -165,7 +179,7 @@ def test_the_recorder_reports_every_message_received_as_written(recording):
              if s["state"] == "closed"][-1]
     assert final["messages_unwritten"] == "0"
     assert final["messages_written"] == final["messages_received"]
-    assert final["/vdp/charge"] == str(SAMPLES)
+    assert final["/vdp/charge"] == final["/vdp/truth"] == str(SAMPLES)
     last_line = recording["output"].strip().splitlines()[-1]
     assert "every message received was written" in last_line
     assert f"/vdp/charge {SAMPLES}" in last_line

@@ -1,15 +1,19 @@
 """`pidoc-compare`: PIDOC beside deterministic control on one plant, on the real graph.
 
-Every row is a graph of its own (vdp_sim, vdp_controller, and for the PIDOC rows pidoc),
-in lock-step unless the row says otherwise, on the same plant (mu = 1, I = (1, 0),
+Every row is a graph of its own (vdp_sim, vdp_controller, and for the rows with a network
+pidoc), in lock-step unless the row says otherwise, on the same plant (mu = 1, I = (1, 0),
 Lam = 2, the benchmark's dt): the plant's RMSE against Lam sin t over t >= 2 pi of each
-episode, its largest error there, its RMSE against the row's own reference, the force, and
-what the loop counted. Rows run one after another, or `--jobs` at a time in separate domains
-(a row whose figures depend on CPU load runs alone).
+episode, on the measured and on the true state, its largest error there, its RMSE against
+the row's own reference, the force, and what the loop counted. Three tables (`tables`):
+control (references and laws), learning the plant (the controller's mu from a parameter, or
+identified per window, on a plant whose mu is off or drifts), and identification accuracy.
+A row with a network runs once per seed (`--seeds`). Runs go `--jobs` at a time in separate
+domains (a row whose figures depend on CPU load runs alone).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -20,18 +24,19 @@ from pathlib import Path
 import numpy as np
 
 from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
+from pidoc_ros.core.metrics import plant_tracking
+from pidoc_ros.paper.sweep import SweepProgress
 
+from .compare_tables import tables_text, write_figure
 from .episodes import LoopSpec, run_loop
 from .flags import OneLineParser
-from .processes import Child, start
-from .text import cell
+from .processes import Child, chosen_domain, start, stop_on_signals
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 PAPER_DT = 30.0 / 2999.0
 AMPLITUDE = 2.0
 POLL_S = 0.2
-DRAWN = ("uncontrolled", "pd", "feedback_linearization", "pidoc_paper", "pidoc_decoupled",
-         "mismatch")
+MODEL_WAIT_S = 300.0                 # a held lock-step waits this long for a window's model
 
 
 @dataclass(frozen=True)
@@ -40,11 +45,39 @@ class Row:
     label: str
     sim: dict = field(default_factory=dict)              # over the common plant
     controller: dict = field(default_factory=dict)       # over desired + feedback_linearization
-    pidoc: dict | None = None                            # None: no PIDOC in this row
+    pidoc: dict | None = None                            # None: no network in this row
     alone: bool = False                                  # its figures depend on CPU load
+    episodes: int = 0                                    # controlled episodes after episode 0
+    samples: int | None = None                           # per episode; None: --samples
+    drift: tuple[float, float] | None = None             # (t, mu): the plant's mu set at t
+    table: str = "control"                               # control, adaptive, identification
 
 
 FOLLOW_PIDOC = {"reference": "trajectory"}
+PLANT_MU = 1.5                       # the mismatch, drift and identification rows' plant
+ADAPT_WINDOW = 1000                  # samples per identified window in the adaptive rows
+IDENTIFY = {"objective": "identify", "layers": 3, "neurons": 30, "max_iter": 1500}
+
+
+def _adaptive(name: str, label: str, source: str, **row) -> Row:
+    """A row of the learning table: the controller's mu from `source`, identified per
+    ADAPT_WINDOW samples (the controller holds each window's last answer until its model
+    has come, so that the figures do not depend on how long the training takes)."""
+    if source == "parameter":
+        return Row(name, f"{label}, mu_model = 1", table="adaptive", **row)
+    return Row(name, f"{label}, mu_source = {source}", table="adaptive",
+               controller={"mu_source": source, "wait_for_model": ADAPT_WINDOW},
+               pidoc={**IDENTIFY, "window": ADAPT_WINDOW, "hop": ADAPT_WINDOW}, **row)
+
+
+def _identification(channels: str, noise: float) -> Row:
+    measured = "charge and current" if channels == "charge_and_current" else "charge alone"
+    return Row(f"identify_{'both' if channels == 'charge_and_current' else 'charge'}_"
+               f"{100 * noise:.0f}", f"{measured}, {100 * noise:g}% noise",
+               sim={"mu": PLANT_MU, "noise": noise, "noise_current": noise},
+               pidoc={**IDENTIFY, "identify_from": channels}, table="identification")
+
+
 ROWS = {row.name: row for row in (
     Row("uncontrolled", "uncontrolled", controller={"law": "off"}),
     Row("feedforward", "desired + feedforward", controller={"law": "feedforward"}),
@@ -52,19 +85,28 @@ ROWS = {row.name: row for row in (
     Row("ff_pd", "desired + ff_pd", controller={"law": "ff_pd"}),
     Row("feedback_linearization", "desired + feedback_linearization"),
     Row("pidoc_paper", "PIDOC (paper loss) + feedback_linearization",
-        controller=FOLLOW_PIDOC, pidoc={"desired_loss": "paper"}),
+        controller=FOLLOW_PIDOC, pidoc={"desired_loss": "paper"}, episodes=3),
     Row("pidoc_decoupled", "PIDOC (decoupled loss) + feedback_linearization",
-        controller=FOLLOW_PIDOC, pidoc={"desired_loss": "decoupled"}),
+        controller=FOLLOW_PIDOC, pidoc={"desired_loss": "decoupled"}, episodes=8),
     Row("mismatch", "plant mu = 1.5, mu_model = 1: desired + feedback_linearization",
-        sim={"mu": 1.5}),
-    Row("mu5_desired", "mu = 5: desired + feedback_linearization", sim={"mu": 5.0},
-        controller={"mu_model": 5.0}),
-    Row("mu5_pidoc", "mu = 5: PIDOC (paper loss) + feedback_linearization", sim={"mu": 5.0},
-        controller={"mu_model": 5.0, **FOLLOW_PIDOC}, pidoc={"desired_loss": "paper"}),
-    Row("noise", "1% measurement noise: desired + feedback_linearization",
-        sim={"noise": 0.01}),
+        sim={"mu": PLANT_MU}),
+    Row("mu5_desired", "plant and mu_model = 5: desired + feedback_linearization",
+        sim={"mu": 5.0}, controller={"mu_model": 5.0}),
+    Row("mu5_pidoc", "plant and mu_model = 5: PIDOC (paper loss) + feedback_linearization",
+        sim={"mu": 5.0}, controller={"mu_model": 5.0, **FOLLOW_PIDOC},
+        pidoc={"desired_loss": "paper"}, episodes=3),
+    Row("noise", "1% noise on both channels: desired + feedback_linearization",
+        sim={"noise": 0.01, "noise_current": 0.01}),
+    Row("noise_5", "5% noise on both channels: desired + feedback_linearization",
+        sim={"noise": 0.05, "noise_current": 0.05}),
     Row("free_running", "no lock-step, real_time_factor 1: desired + feedback_linearization",
         sim={"lockstep": False, "real_time_factor": 1.0}, alone=True),
+    *(_adaptive(f"mismatch_{source}", "plant mu = 1.5", source, sim={"mu": PLANT_MU})
+      for source in ("parameter", "least_squares", "pinn")),
+    *(_adaptive(f"drift_{source}", "plant mu 1 -> 1.5 at t = 30 s", source, samples=6000,
+                drift=(30.0, PLANT_MU)) for source in ("parameter", "least_squares", "pinn")),
+    *(_identification(channels, noise) for channels in ("charge_and_current", "charge")
+      for noise in (0.0, 0.01, 0.05)),
 )}
 
 
@@ -72,25 +114,32 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="pidoc-compare", description=__doc__.splitlines()[0])
     parser.add_argument("--rows", default=",".join(ROWS),
                         help=f"comma-separated rows (default: all: {', '.join(ROWS)})")
-    parser.add_argument("--episodes", type=int, default=3,
-                        help="controlled episodes of the PIDOC rows (default: 3)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="rows run side by side, each in its own domain (default: 1)")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="controlled episodes of the rows that follow PIDOC's trajectory "
+                        "(default: each row's own: 3, the decoupled loss 8)")
+    parser.add_argument("--seeds", type=int, default=5,
+                        help="runs of each row with a network, seeds 0 .. N-1; the tables "
+                        "give the median and the min-max (default: 5)")
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="runs side by side, each in its own domain (default: 2)")
     parser.add_argument("--samples", type=int, default=3000,
-                        help="samples per episode, dt = 30/2999 s (default: 3000, 30 s)")
+                        help="samples per episode, dt = 30/2999 s (default: 3000, 30 s; the "
+                        "drift rows twice as many)")
     parser.add_argument("--layers", type=int, default=6, help="PIDOC's hidden layers "
-                        "(default: 6)")
+                        "(default: 6; the identifying network has 3)")
     parser.add_argument("--neurons", type=int, default=30, help="PIDOC's neurons per layer "
                         "(default: 30)")
     parser.add_argument("--max-iter", type=int, default=200_000,
-                        help="PIDOC's L-BFGS-B iteration cap per window (default: 200000)")
+                        help="PIDOC's L-BFGS-B iteration cap per window (default: 200000; "
+                        f"identification: {IDENTIFY['max_iter']})")
     parser.add_argument("--output-dir", type=Path, default=Path("out/compare"),
-                        help="table, figure, per-row results and node logs "
+                        help="tables, figure, per-run results and node logs "
                         "(default: out/compare)")
     parser.add_argument("--domain-id", type=int, default=None,
-                        help="ROS_DOMAIN_ID of the first row slot; slot k uses it + k "
-                        "(default: one picked from the pid)")
+                        help="ROS_DOMAIN_ID of the first run slot; slot k uses it + k "
+                        "(default: ROS_DOMAIN_ID if set, else one picked from the pid)")
     parser.add_argument("--run-row", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     return parser
 
 
@@ -98,73 +147,117 @@ def _check(parser, args) -> list[Row]:
     unknown = [name for name in args.rows.split(",") if name not in ROWS]
     if unknown:
         parser.error(f"unknown row(s) {', '.join(unknown)}; the rows are {', '.join(ROWS)}")
-    for name, low in (("episodes", 1), ("jobs", 1), ("layers", 1), ("neurons", 1),
-                      ("max_iter", 1)):
-        if getattr(args, name) < low:
-            parser.error(f"--{name.replace('_', '-')} must be >= {low} "
-                         f"(got {getattr(args, name)})")
+    for name, low in (("episodes", 1), ("seeds", 1), ("jobs", 1), ("layers", 1),
+                      ("neurons", 1), ("max_iter", 1)):
+        value = getattr(args, name)
+        if value is not None and value < low:
+            parser.error(f"--{name.replace('_', '-')} must be >= {low} (got {value})")
     if args.samples * PAPER_DT < 2.0 * np.pi + 1.0:
         parser.error(f"--samples must cover more than the first period, which is not "
                      f"measured (got {args.samples}: {args.samples * PAPER_DT:.2f} s)")
     return [ROWS[name] for name in args.rows.split(",")]
 
 
-def loop_spec(row: Row, args: argparse.Namespace, out: Path) -> LoopSpec:
+def _samples(row: Row, args: argparse.Namespace) -> int:
+    return row.samples * args.samples // 3000 if row.samples else args.samples
+
+
+def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
+    samples = _samples(row, args)
     sim = {"mu": 1.0, "x0": 1.0, "v0": 0.0, "dt": PAPER_DT, "noise": 0.0, "lockstep": True,
            "real_time_factor": 0.0, **row.sim}
     controller = {"law": "feedback_linearization", "reference": "desired",
                   "amplitude": AMPLITUDE, "mu_model": 1.0, **row.controller}
-    pidoc = None if row.pidoc is None else {
-        "amplitude": AMPLITUDE, "window": args.samples, "hop": args.samples,
-        "layers": args.layers, "neurons": args.neurons, "max_iter": args.max_iter,
-        "threads": 1, **row.pidoc}
-    return LoopSpec(sim, controller, args.samples,
-                    episodes=args.episodes if pidoc is not None else 0, pidoc=pidoc)
+    pidoc = None
+    if row.pidoc is not None:
+        pidoc = {"amplitude": AMPLITUDE, "window": samples, "hop": samples,
+                 "layers": args.layers, "neurons": args.neurons, "max_iter": args.max_iter,
+                 "threads": 1, "seed": args.seed, **row.pidoc}
+    if controller.get("wait_for_model"):
+        sim["lockstep_timeout"] = MODEL_WAIT_S     # the loop holds while a window trains
+        controller["model_wait_timeout"] = MODEL_WAIT_S
+    episodes = (args.episodes or row.episodes) if row.episodes else 0
+    return LoopSpec(sim, controller, samples, episodes=episodes, pidoc=pidoc,
+                    drift=row.drift)
+
+
+def _run_dir(output_dir: Path, row: Row, seed: int) -> Path:
+    return output_dir / "rows" / row.name / (f"seed_{seed}" if row.pidoc is not None else "")
 
 
 def run_row(row: Row, args: argparse.Namespace) -> int:
-    """One row in this process (`--run-row`): its graph, its episodes, its result file."""
-    out = args.output_dir / "rows" / row.name
+    """One run of a row in this process (`--run-row`): its graph, its episodes, its result."""
+    out = _run_dir(args.output_dir, row, args.seed)
     out.mkdir(parents=True, exist_ok=True)
-    stopping: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda number, _frame: stopping.append(number))
+    stopping = stop_on_signals()
     started = time.monotonic()
-    run = run_loop(loop_spec(row, args, out), out, args.domain_id, lambda: bool(stopping))
-    episodes = run.episodes if row.pidoc is None else run.episodes[1:]
+    spec = loop_spec(row, args)
+    run = run_loop(spec, out, args.domain_id, lambda: bool(stopping))
+    episodes = run.episodes if row.episodes == 0 else run.episodes[1:]
+    window = (row.pidoc or {}).get("hop") if row.table == "adaptive" else None
     write_whole(out / "result.json", lambda path: path.write_text(to_json({
-        "row": row.name, "label": row.label, "outcome": run.outcome,
+        "row": row.name, "label": row.label, "seed": args.seed, "outcome": run.outcome,
+        "directory": str(out.relative_to(args.output_dir)),
         "wall_s": time.monotonic() - started,
         "exit_codes": {c.name: c.exit_code for c in run.kids},
         "episodes": [episode.figures(AMPLITUDE) for episode in episodes],
+        "windows": window_figures(run.episodes[0], window or ADAPT_WINDOW, spec, AMPLITUDE)
+        if row.table == "adaptive" and run.episodes else [],
+        "models": run.models, "drift_applied_at_s": run.drift_applied_at,
         "training": [episode.training for episode in run.episodes if episode.training]})))
     np.savez(out / "episodes.npz", **{f"{name}_{episode.index}": getattr(episode, name)
                                       for episode in run.episodes
-                                      for name in ("t", "x", "x_dot", "effort", "reference")})
+                                      for name in ("t", "x", "x_dot", "effort", "reference",
+                                                   "x_true")})
     if not run.ok:
         print(f"{row.name}: {run.outcome}\n{run.failed_logs()}", file=sys.stderr)
     return EXIT_INTERRUPTED if stopping else EXIT_OK if run.ok else EXIT_FAILED
 
 
-def run_rows(rows: list[Row], args: argparse.Namespace, base_domain: int,
-             stopping: list[int]) -> dict[str, int]:
-    """Each row as a process of this command, at most `--jobs` at a time; the exit codes."""
-    pending, running, codes = list(rows), {}, {}
+def window_figures(episode, window: int, spec: LoopSpec, amplitude: float) -> list[dict]:
+    """The plant against Lam sin t over each identification window of an episode (t >= 2 pi,
+    as every figure here), on the measured and on the true state, with the plant's mu; and
+    over all of it from window 1 on (window "1 on")."""
+    def over(span, **labels) -> dict:
+        t = episode.t[span]
+        return {**labels, "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
+                "plant_rmse_x": plant_tracking(t, episode.x[span], episode.effort[span],
+                                               amplitude)["plant_rmse_x"],
+                "true_plant_rmse_x": plant_tracking(t, episode.x_true[span],
+                                                    episode.effort[span],
+                                                    amplitude)["plant_rmse_x"]}
+
+    def plant_mu(t0: float) -> float:
+        drift = spec.drift
+        return spec.sim["mu"] if drift is None or t0 < drift[0] else drift[1]
+
+    windows = [over(slice(first, first + window), window=index,
+                    plant_mu=plant_mu(episode.t[first]))
+               for index, first in enumerate(range(0, episode.t.size, window))]
+    return windows + [over(slice(window, None), window="1 on", plant_mu=math.nan)]
+
+
+def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain: int,
+             stopping: list[int]) -> dict[tuple[str, int], int]:
+    """Each run (row, seed) as a process of this command, at most `--jobs` at a time; the
+    exit codes."""
+    pending, running, codes = list(runs), {}, {}
+    progress = SweepProgress(len(runs), 0, sys.stdout, bar=False)
     while pending or running:
-        for slot, (row, child) in list(running.items()):
+        for slot, (run, child) in list(running.items()):
             if child.exited():
-                codes[row.name] = child.process.wait()
+                codes[run[0].name, run[1]] = code = child.process.wait()
                 del running[slot]
-                print(f"  {row.name}: " + ("done" if codes[row.name] == 0 else
-                                            f"failed (exit {codes[row.name]}, see "
-                                            f"{child.log_path})"), flush=True)
+                progress.run_finished("done" if code == 0 else f"failed (exit {code}, see "
+                                      f"{child.log_path})", _run_name(*run))
         while pending and not stopping and len(running) < args.jobs and not (
-                running and (pending[0].alone or any(r.alone for r, _ in running.values()))):
+                running and (pending[0][0].alone or any(r.alone for (r, _), _ in
+                                                        running.values()))):
             slot = min(set(range(args.jobs)) - set(running))
-            row = pending.pop(0)
-            running[slot] = (row, _row_child(row, args, (base_domain + slot) % 233))
+            run = pending.pop(0)
+            running[slot] = (run, _row_child(*run, args, (base_domain + slot) % 233))
         if stopping:
-            for _row, child in running.values():
+            for _run, child in running.values():
                 if child.process.poll() is None:
                     child.process.send_signal(signal.SIGINT)
             pending.clear()
@@ -172,56 +265,22 @@ def run_rows(rows: list[Row], args: argparse.Namespace, base_domain: int,
     return codes
 
 
-def _row_child(row: Row, args: argparse.Namespace, domain: int) -> Child:
+def _run_name(row: Row, seed: int) -> str:
+    return row.name if row.pidoc is None else f"{row.name} seed {seed}"
+
+
+def _row_child(row: Row, seed: int, args: argparse.Namespace, domain: int) -> Child:
     command = [sys.executable, "-m", "pidoc_ros.cli.compare", "--run-row", row.name,
-               "--domain-id", str(domain), "--episodes", str(args.episodes),
+               "--seed", str(seed), "--domain-id", str(domain),
                "--samples", str(args.samples), "--layers", str(args.layers),
                "--neurons", str(args.neurons), "--max-iter", str(args.max_iter),
                "--output-dir", str(args.output_dir)]
-    child = Child(row.name, command, args.output_dir / "rows" / f"{row.name}.log")
+    if args.episodes is not None:
+        command += ["--episodes", str(args.episodes)]
+    child = Child(_run_name(row, seed), command,
+                  _run_dir(args.output_dir, row, seed) / "run.log")
     start(child, {**os.environ, "PYTHONUNBUFFERED": "1"})
     return child
-
-
-def table_lines(results: list[dict]) -> list[str]:
-    lines = ["| row | episode | RMSE vs Lam sin t | / Lam | max abs e | RMSE vs own reference "
-             "| effort RMS | effort max | saturations | commands missed | steps/s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for result in results:
-        if result["outcome"] != "done":
-            lines.append(f"| {result['label']} | failed: {result['outcome']} "
-                         "| | | | | | | | | |")
-            continue
-        for e in result["episodes"]:
-            rmse = e["plant_rmse_x"]
-            lines.append(
-                f"| {result['label']} | {e['episode']} | {cell(rmse, '.4g')} "
-                f"| {cell(None if rmse is None else 100 * rmse / AMPLITUDE, '.3g')}% "
-                f"| {cell(e['plant_max_abs_error'], '.3g')} "
-                f"| {cell(e['plant_reference_rmse_x'], '.4g')} | {cell(e['effort_rms'], '.3g')} "
-                f"| {cell(e['effort_max'], '.3g')} | {e['saturations']} "
-                f"| {e['commands_missed']} | {cell(e['steps_per_s'], '.0f')} |")
-    return lines
-
-
-def write_figure(path: Path, results: list[dict], out: Path) -> None:
-    from pidoc_ros.paper.plotting import plot_comparison
-
-    traces, rmse = [], []
-    for result in results:
-        if result["outcome"] != "done":
-            continue
-        for e in result["episodes"]:
-            suffix = f", episode {e['episode']}" if len(result["episodes"]) > 1 else ""
-            rmse.append((result["label"] + suffix, e["plant_rmse_x"] / AMPLITUDE))
-        if result["row"] in DRAWN:
-            last = result["episodes"][-1]["episode"]
-            arrays = np.load(out / "rows" / result["row"] / "episodes.npz")
-            suffix = f" (episode {last})" if len(result["episodes"]) > 1 else ""
-            traces.append((result["label"] + suffix,
-                           *(arrays[f"{name}_{last}"] for name in ("t", "x", "x_dot"))))
-    if rmse:
-        plot_comparison(path, traces, rmse, AMPLITUDE)
 
 
 def main(argv=None) -> int:
@@ -232,39 +291,41 @@ def main(argv=None) -> int:
         parser.error(f"--output-dir {args.output_dir}: {problem}")
     if args.run_row is not None:
         return run_row(ROWS[args.run_row], args)
-    base_domain = args.domain_id if args.domain_id is not None else 101 + os.getpid() % 100
-    stopping: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda number, _frame: stopping.append(number))
-    print(f"pidoc-compare: {len(rows)} rows, {args.episodes} PIDOC episodes, {args.samples} "
-          f"samples per episode, {args.jobs} at a time; results in {args.output_dir}",
-          flush=True)
+    base_domain = args.domain_id if args.domain_id is not None else chosen_domain(101)
+    stopping = stop_on_signals()
+    runs = [(row, seed) for row in rows
+            for seed in (range(args.seeds) if row.pidoc is not None else (0,))]
+    print(f"pidoc-compare: {len(rows)} rows in {len(runs)} runs ({args.seeds} seeds of each "
+          f"row with a network), {args.jobs} at a time from ROS domain {base_domain}; "
+          f"results in {args.output_dir}", flush=True)
     started = time.monotonic()
-    codes = run_rows(rows, args, base_domain, stopping)
+    codes = run_rows(runs, args, base_domain, stopping)
     elapsed = time.monotonic() - started
-    results = [_result(row, args.output_dir) for row in rows if row.name in codes]
-    lines = table_lines(results)
-    print("\n" + "\n".join(lines))
+    results = {row.name: [_result(row, seed, args.output_dir) for seed in
+                          sorted(seed for name, seed in codes if name == row.name)]
+               for row in rows if any(name == row.name for name, _ in codes)}
+    text = tables_text(rows, results, PLANT_MU)
+    print("\n" + text)
     command = "pidoc-compare " + " ".join(argv if argv is not None else sys.argv[1:])
     write_whole(args.output_dir / "table.md", lambda path: path.write_text(
-        f"`{command.strip()}`, {elapsed:.0f} s\n\n" + "\n".join(lines) + "\n"))
+        f"`{command.strip()}`, {elapsed:.0f} s\n\n{text}\n"))
     write_whole(args.output_dir / "comparison.json", lambda path: path.write_text(
         to_json({"command": command.strip(), "wall_s": elapsed, "rows": results})))
-    write_figure(args.output_dir / "comparison.png", results, args.output_dir)
-    failed = [name for name, code in codes.items() if code != 0]
-    print(f"\n{len(codes)} rows in {elapsed:.1f} s"
+    write_figure(args.output_dir / "comparison.png", rows, results, args.output_dir)
+    failed = [_run_name(ROWS[name], seed) for (name, seed), code in codes.items() if code]
+    print(f"\n{len(codes)} runs in {elapsed:.1f} s"
           + (f"; failed: {', '.join(failed)}" if failed else "")
-          + f"; table, figure and logs in {args.output_dir}")
+          + f"; tables, figure and logs in {args.output_dir}")
     if stopping:
         return EXIT_INTERRUPTED
-    return EXIT_OK if not failed and len(codes) == len(rows) else EXIT_FAILED
+    return EXIT_OK if not failed and len(codes) == len(runs) else EXIT_FAILED
 
 
-def _result(row: Row, out: Path) -> dict:
-    path = out / "rows" / row.name / "result.json"
+def _result(row: Row, seed: int, out: Path) -> dict:
+    path = _run_dir(out, row, seed) / "result.json"
     if not path.exists():
-        return {"row": row.name, "label": row.label, "outcome": "no result written",
-                "episodes": []}
+        return {"row": row.name, "label": row.label, "seed": seed,
+                "outcome": "no result written", "episodes": [], "windows": [], "models": {}}
     return from_json(path.read_text())
 
 

@@ -4,8 +4,9 @@
 Episode 0 runs the plant from I for one window; each later episode resets vdp_sim, and the
 controller follows its reference (with PIDOC: the trajectory trained on the episode before)
 while PIDOC trains on the new one. Before each reset the runner waits for everything a reset
-would otherwise race: all of the episode's samples and commands recorded, and with PIDOC its
-trajectory published, taken by the controller, and measured by the monitor.
+would otherwise race: all of the episode's samples, their truth (vdp/truth) and commands
+recorded, and with PIDOC its trajectory published, taken by the controller, and measured by
+the monitor.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ NANO = 1_000_000_000
 EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
 SPIN_S = 0.1
 CHECK_S = 0.25                       # how often a wait looks at the children and the clock
+TRUE_FIGURES = ("plant_rmse_x", "plant_max_abs_error")      # also on the truth, as true_*
 
 
 class LoopFailed(RuntimeError):
@@ -43,6 +45,13 @@ class LoopSpec:
     pidoc: dict | None = None             # None: no PIDOC in the graph
     monitor_dir: Path | None = None       # None: no monitor
     recorder: Child | None = None         # pidoc-record, or None: not recorded
+    drift: tuple[float, float] | None = None    # (t, mu): the plant's mu set at t, as a user
+                                                # would (the sim's parameter service)
+
+    @property
+    def identifying(self) -> bool:
+        """pidoc identifies the plant (pidoc/model) rather than training PIDOC."""
+        return self.pidoc is not None and self.pidoc.get("objective") == "identify"
 
     def children(self, logs: Path) -> list[Child]:
         """Readers first (the recorder, if any, reads every topic); the simulator holds its
@@ -55,9 +64,12 @@ class LoopSpec:
         if monitor:
             kids.append(node_child(tables.MONITOR_NODE, logs,
                                    output_dir=str(self.monitor_dir.resolve()), **sim_time))
-        if self.pidoc is not None:              # pidoc/control: the controller, the monitor
+        if self.pidoc is not None:
+            # pidoc/model: the controller, the runner; pidoc/control: the controller, the
+            # monitor; and the recorder
+            readers = 2 if self.identifying else 1 + monitor
             kids.append(node_child(tables.PIDOC_NODE, logs, **self.pidoc, **sim_time,
-                                   wait_for_readers=1 + monitor + recorded))
+                                   wait_for_readers=readers + recorded))
         # vdp/command: the simulator, the runner, the monitor
         kids.append(node_child(tables.CONTROLLER_NODE, logs, **self.controller,
                                wait_for_readers=2 + monitor + recorded))
@@ -77,6 +89,7 @@ class Episode:
     x_dot: np.ndarray
     effort: np.ndarray                    # the force applied over the step to each sample
     reference: np.ndarray                 # the controller's r at each sample; NaN: none
+    x_true: np.ndarray                    # the noise-free charge (vdp/truth); NaN: none came
     wall_s: float                         # first to last sample
     counts: dict                          # this episode's commands missed, saturations, ...
     training: dict | None = None          # pidoc's figures for the window of this episode
@@ -86,6 +99,9 @@ class Episode:
         steps_per_s = (self.t.size - 1) / self.wall_s if self.wall_s > 0 else math.nan
         return {"episode": self.index, "samples": int(self.t.size),
                 **plant_tracking(self.t, self.x, self.effort, amplitude, self.reference),
+                **{f"true_{key}": value for key, value in
+                   plant_tracking(self.t, self.x_true, self.effort, amplitude).items()
+                   if key in TRUE_FIGURES},
                 **self.counts, "steps_per_s": steps_per_s}
 
 
@@ -94,6 +110,8 @@ class LoopRun:
     episodes: list[Episode] = field(default_factory=list)
     outcome: str = "not started"
     kids: list[Child] = field(default_factory=list)
+    models: dict[int, dict] = field(default_factory=dict)     # pidoc/model, by window
+    drift_applied_at: float | None = None     # the latest sample's t when the sim took mu
 
     @property
     def ok(self) -> bool:
@@ -138,6 +156,8 @@ class Recorder:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
@@ -164,16 +184,25 @@ class Recorder:
         self._reports: dict[int, dict] = {}                      # report -> {task: values}
         self._samples: list[tuple] = []                # stamp (ns), x, x', u, wall time
         self._references: dict[int, float] = {}        # stamp (ns) -> the controller's r
+        self._truth: dict[int, float] = {}             # stamp (ns) -> the noise-free charge
         self._commands = 0
+        self._drift_sent, self._drift_problem = False, None
+        self._parameter = Parameter
         rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self._node = Node("pidoc_episodes", start_parameter_services=False)
         self._node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self._on_diagnostics,
                                        graph.DIAGNOSTICS_QOS)
+        # the truth first, so that it is matched no later than the samples (`vdp_sim`)
+        self._node.create_subscription(JointState, graph.TRUTH, self._on_truth,
+                                       graph.SAMPLE_QOS)
         self._node.create_subscription(JointState, graph.CHARGE, self._on_sample,
                                        graph.SAMPLE_QOS)
         self._node.create_subscription(JointState, graph.COMMAND, self._on_command,
                                        graph.COMMAND_QOS)
+        self._node.create_subscription(DiagnosticArray, graph.MODEL, self._on_model,
+                                       graph.RESULT_READER_QOS)
         self._reset = self._node.create_client(Trigger, graph.RESET)
+        self._sim_parameters = AsyncParameterClient(self._node, tables.SIM_NODE)
         self._executor = executor()
         self._executor.add_node(self._node)
 
@@ -203,11 +232,16 @@ class Recorder:
         self._wait(lambda: len(self._samples) >= published and self._commands >= published,
                    lambda: f"the {published:.0f} samples and commands of episode {index} "
                    f"({len(self._samples)} and {self._commands} came)", started)
+        self._wait(lambda: len(self._truth) >= published,
+                   lambda: f"the truth of the {published:.0f} samples of episode {index} "
+                   f"({len(self._truth)} came)", started)
         answered = sum(len(e.t) for e in self._run.episodes) + published
         self._wait(lambda: self._values(self._controller).get("samples_answered", 0) >= answered,
                    f"the controller's count for episode {index}", started)
         training = monitor = None
-        if self._spec.pidoc is not None:
+        if self._spec.identifying:
+            training = self._wait_for_models(index, started)
+        elif self._spec.pidoc is not None:
             training = self._wait_for_training(index, started)
             if self._spec.monitor_dir is not None:
                 self._wait(lambda: len(self._reports.get(index, {})) == len(self._monitor),
@@ -215,13 +249,14 @@ class Recorder:
                 monitor = self._reports[index]
         stamps, x, x_dot, u, wall = (np.array(column) for column in zip(*self._samples))
         reference = np.array([self._references.get(stamp, math.nan) for stamp in stamps.tolist()])
+        x_true = np.array([self._truth.get(stamp, math.nan) for stamp in stamps.tolist()])
         counts = {}
         for name, status_name in self._counted.items():
             total = self._values(status_name).get(name, 0.0)
             counts[name], totals[name] = int(total - totals[name]), total
-        self._samples, self._references, self._commands = [], {}, 0
+        self._samples, self._references, self._truth, self._commands = [], {}, {}, 0
         t = stamps // NANO + (stamps % NANO) * 1e-9           # as messages.seconds() does
-        return Episode(index, t, x, x_dot, u, reference, float(wall[-1] - wall[0]),
+        return Episode(index, t, x, x_dot, u, reference, x_true, float(wall[-1] - wall[0]),
                        counts, training, monitor)
 
     def _wait_for_training(self, index: int, started: float) -> dict:
@@ -235,6 +270,21 @@ class Recorder:
                 self._values(self._controller).get("trajectories_received", 0) >= index + 1
         self._wait(trained, f"PIDOC's trajectory for episode {index}", started)
         return self._training[index]
+
+    def _wait_for_models(self, index: int, started: float) -> dict:
+        """Every window of the episodes so far identified (pidoc/model), or the reason not;
+        pidoc's figures for the last one."""
+        expected = (index + 1) * (self._spec.samples // self._spec.pidoc["hop"])
+
+        def identified():
+            failed = self._values(self._pidoc).get("windows_failed", 0)
+            if failed:
+                raise LoopFailed(f"{tables.PIDOC_NODE}: {failed:.0f} window(s) failed to "
+                                 f"identify: {self._statuses[self._pidoc][1].get('stop_reason')}")
+            return len(self._run.models) >= expected and expected - 1 in self._training
+        self._wait(identified, lambda: f"the models of {expected} windows "
+                   f"({len(self._run.models)} came)", started)
+        return self._training[expected - 1]
 
     def _reset_sim(self, index: int) -> None:
         if not self._reset.wait_for_service(timeout_sec=10.0):
@@ -264,6 +314,8 @@ class Recorder:
         if dead is not None:
             raise LoopFailed(f"{dead.name} exited early with code {dead.process.returncode} "
                              f"(waiting for {what})")
+        if self._drift_problem is not None:
+            raise LoopFailed(self._drift_problem)
         if waited_s > EPISODE_TIMEOUT_S:
             raise LoopFailed(f"timed out after {EPISODE_TIMEOUT_S:g} s waiting for {what}")
         for child in self._run.kids:
@@ -271,8 +323,32 @@ class Recorder:
 
     def _on_sample(self, msg) -> None:
         u = msg.effort[0] if len(msg.effort) else 0.0
-        self._samples.append((self._nanoseconds(msg.header.stamp), msg.position[0],
-                              msg.velocity[0], u, time.monotonic()))
+        stamp = self._nanoseconds(msg.header.stamp)
+        self._samples.append((stamp, msg.position[0], msg.velocity[0], u, time.monotonic()))
+        drift = self._spec.drift
+        if drift is not None and not self._drift_sent and \
+                stamp >= (drift[0] - 0.5 * self._spec.sim["dt"]) * NANO:
+            self._drift_sent = True
+            self._sim_parameters.set_parameters(
+                [self._parameter("mu", value=drift[1])]).add_done_callback(self._drift_taken)
+
+    def _drift_taken(self, future) -> None:
+        """The sim took the new mu after the latest sample recorded (in a held lock-step, the
+        one that asked for it); or it refused it, which ends the run."""
+        result = future.result().results[0] if future.result() is not None else None
+        if result is None or not result.successful:
+            self._drift_problem = (f"{tables.SIM_NODE} refused mu = {self._spec.drift[1]}: "
+                                   f"{result.reason if result is not None else 'no reply'}")
+            return
+        self._run.drift_applied_at = self._samples[-1][0] / NANO
+
+    def _on_model(self, msg) -> None:
+        for status in msg.status:
+            values = status_values(status)
+            self._run.models[int(values["window"])] = values
+
+    def _on_truth(self, msg) -> None:
+        self._truth[self._nanoseconds(msg.header.stamp)] = msg.position[0]
 
     def _on_command(self, msg) -> None:
         self._commands += 1

@@ -50,9 +50,10 @@ from .flags import OneLineParser
 NAME = "pidoc_record"
 RECORDING_TASK = "recording"
 # the project's topics (`graph`): /clock too, so that a replay into nodes with use_sim_time
-# (`ros2 bag play` without --clock) gives them the simulated time the samples were stamped in
-DEFAULT_TOPICS = (graph.CHARGE, graph.COMMAND, graph.FORCE, graph.CONTROL, graph.DESIRED,
-                  graph.DIAGNOSTICS, graph.CLOCK)
+# (`ros2 bag play` without --clock) gives them the simulated time the samples were stamped in;
+# vdp/truth before vdp/charge, so that it is subscribed no later (`vdp_sim`)
+DEFAULT_TOPICS = (graph.TRUTH, graph.CHARGE, graph.COMMAND, graph.FORCE, graph.CONTROL,
+                  graph.DESIRED, graph.MODEL, graph.DIAGNOSTICS, graph.CLOCK)
 BAG_VERSION = 9                      # the rosbag2 format of Jazzy
 DISCOVERY_PERIOD_S = 0.1             # as ros2 bag record polls the graph for new topics
 STATUS_PERIOD_S = 1.0

@@ -24,7 +24,7 @@ CHANNELS = ("charge_and_current", "charge")
 SAVGOL_WINDOW = 51
 SAVGOL_ORDER = 3
 # the plant's residual against the data term in the network's loss (docs/identification.md)
-RESIDUAL_WEIGHT = 1.0
+RESIDUAL_WEIGHT = 0.1
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,11 @@
 
 For every pidoc/control it computes the metrics (README, "Metrics") against pidoc/desired,
 and the same for the plant's vdp/charge samples over that window (with a controller running:
-also against the reference its vdp/command says it followed), and publishes them on
-/diagnostics. With `output_dir` set it also writes one JSON and one PNG per window, from a
-writer thread (matplotlib never runs inside an executor callback). Once a second it reports
-what it received and dropped (`pidoc_monitor: input`).
+also against the reference its vdp/command says it followed), beside them the plant's figures
+on its noise-free vdp/truth (`true_*`; NaN from a simulator that publishes none), and
+publishes them on /diagnostics. With `output_dir` set it also writes one JSON and one PNG per
+window, from a writer thread (matplotlib never runs inside an executor callback). Once a
+second it reports what it received and dropped (`pidoc_monitor: input`).
 
 Trajectories are paired and reported in the order they came, not by their stamps alone: the
 windows of successive episodes all start at t = 0, and two may arrive close together.
@@ -38,8 +39,10 @@ from .messages import NANO, sample_from, seconds, trajectory_arrays, window_numb
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
-PLANT_HISTORY = 200_000          # samples of vdp/charge kept for comparison
+PLANT_HISTORY = 200_000          # samples of vdp/charge (and of vdp/truth) kept for comparison
 PLANT_WAIT_S = 5.0               # longest a window waits for the plant's samples over it
+# the plant's figures also given on vdp/truth, as true_<figure>
+TRUE_FIGURES = ("rmse_x", "plant_rmse_x", "plant_max_abs_error", "plant_reference_rmse_x")
 PLANT_WAIT_CHECK_S = 0.5
 UNPAIRED_LIMIT = 10              # trajectories kept waiting for their other half, or for
                                  # the plant's samples; past it the oldest goes (or is reported)
@@ -67,12 +70,9 @@ class PidocMonitor(Node):
         self._input_status = graph.status_name(name, graph.MONITOR_INPUT_TASK)
         self._sample_bound = self.get_parameter("sample_bound").value
         self.add_post_set_parameters_callback(self._apply)
-        self._timeline = Timeline()
-        self._rejected = Counter()
-        self._received = self._accepted = self._trajectories = self._unpaired_dropped = 0
+        self._plant, self._truth = _PlantSamples(), _PlantSamples()
+        self._trajectories = self._unpaired_dropped = 0
         self._drops = Rises()
-        self._plant_t: list[float] = []
-        self._plant: list[tuple[float, float, float]] = []       # x, x', applied u
         self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
         self._latest_command = -math.inf
         self._command_timeline = Timeline()
@@ -84,6 +84,8 @@ class PidocMonitor(Node):
         self._windows_reported: set[int | None] = set()
         self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                           graph.DIAGNOSTICS_QOS)
+        # the truth first, so that it is matched no later than the samples (`vdp_sim`)
+        self.create_subscription(JointState, graph.TRUTH, self._on_truth, graph.SAMPLE_QOS)
         self.create_subscription(JointState, graph.CHARGE, self._on_sample, graph.SAMPLE_QOS)
         self.create_subscription(JointState, graph.COMMAND, self._on_command, graph.COMMAND_QOS)
         self.create_subscription(JointTrajectory, graph.CONTROL, self._on_control,
@@ -104,22 +106,11 @@ class PidocMonitor(Node):
         self._sample_bound = self.get_parameter("sample_bound").value
 
     def _on_sample(self, msg: JointState) -> None:
-        self._received += 1
-        sample = sample_from(msg, self._sample_bound)
-        if isinstance(sample, str):
-            self._rejected[sample] += 1
-            return
-        restarted, samples = self._timeline.admit(sample)
-        if restarted:                                     # the simulator was reset
-            self._plant_t.clear()
-            self._plant.clear()
-        for s in samples:
-            self._accepted += 1
-            self._plant_t.append(s.t)
-            self._plant.append((s.x, s.x_dot, 0.0 if math.isnan(s.effort) else s.effort))
-        if len(self._plant_t) > PLANT_HISTORY:
-            del self._plant_t[:PLANT_HISTORY // 10], self._plant[:PLANT_HISTORY // 10]
-        if self._awaiting_plant and samples:
+        if self._plant.take(msg, self._sample_bound) and self._awaiting_plant:
+            self._report_ready()
+
+    def _on_truth(self, msg: JointState) -> None:
+        if self._truth.take(msg, self._sample_bound) and self._awaiting_plant:
             self._report_ready()
 
     def _on_command(self, msg: JointState) -> None:
@@ -180,12 +171,15 @@ class PidocMonitor(Node):
 
     def _report_ready(self) -> None:
         """Report each pair once the plant's samples (and, with a controller, its commands)
-        cover its window: the executor may hand over a trajectory before the last samples of
-        its window, which are still queued. A window whose samples never come (no simulator, a
-        restart) is reported after PLANT_WAIT_S with what there is."""
-        latest = self._plant_t[-1] if self._plant_t else -math.inf
+        cover its window, and its truth too once any came: the executor may hand over a
+        trajectory before the last samples of its window, which are still queued. A window
+        whose samples never come (no simulator, a restart) is reported after PLANT_WAIT_S
+        with what there is."""
+        latest = self._plant.latest
         if self._references:
             latest = min(latest, self._latest_command)
+        if self._truth.t:
+            latest = min(latest, self._truth.latest)
         now = time.monotonic()
         while self._awaiting_plant:
             pair, since = self._awaiting_plant[0]
@@ -213,15 +207,12 @@ class PidocMonitor(Node):
         amplitude = float(np.median(np.hypot(desired[0], desired[1])))
         values = parameter_values(self, self.PARAMETERS)
         control_metrics = trajectory_metrics(t, *control, amplitude)
-        lo = bisect.bisect_left(self._plant_t, t[0] - 1e-9)
-        hi = bisect.bisect_right(self._plant_t, t[-1] + 1e-9)
-        plant_t = np.array(self._plant_t[lo:hi])
-        plant = np.array(self._plant[lo:hi]).reshape(-1, 3).T
-        reference = [self._references.get(int(round(stamp * NANO)), math.nan)
-                     for stamp in plant_t]
-        plant_metrics = {**trajectory_metrics(plant_t, plant[0], plant[1], None, amplitude),
-                         **plant_tracking(plant_t, plant[0], plant[2], amplitude, reference)} \
-            if plant_t.size >= 2 else None
+        plant_t, plant = self._plant.over(t[0], t[-1])
+        plant_metrics = self._plant_metrics(plant_t, plant, amplitude)
+        if plant_metrics is not None:
+            true = self._plant_metrics(*self._truth.over(t[0], t[-1]), amplitude) or {}
+            plant_metrics.update({f"true_{figure}": true.get(figure, math.nan)
+                                  for figure in TRUE_FIGURES})
         common = {"report": self.reports, "window": number, "window_start_s": start,
                   "window_end_s": float(t[-1]), "points": len(t), "amplitude_desired": amplitude}
         statuses = [diagnostic_status(self._control_status,
@@ -239,12 +230,22 @@ class PidocMonitor(Node):
             f"{control_metrics['rmse_x']:.4g}, radius {control_metrics['radius_mean']:.4g}, "
             f"period {control_metrics['period_s']:.4g} s, "
             f"phase lag {control_metrics['phase_lag_s']:.3g} s"
-            + (f"; plant rmse_x {plant_metrics['rmse_x']:.4g}" if plant_metrics else ""))
+            + (f"; plant rmse_x {plant_metrics['rmse_x']:.4g} (true "
+               f"{plant_metrics['true_rmse_x']:.4g})" if plant_metrics else ""))
         if self._writer is not None:
             self._writer.submit(name, stem, {
                 "window": number, "report": common["report"], "window_start_s": start,
                 "amplitude": amplitude, "control": control_metrics, "plant": plant_metrics},
                 (t, control, plant, amplitude))
+
+    def _plant_metrics(self, t: np.ndarray, plant: np.ndarray, amplitude: float) -> dict | None:
+        """The plant's figures on its samples (x, x', u) at times t, against the reference
+        the controller followed at each; None with fewer than two."""
+        if t.size < 2:
+            return None
+        reference = [self._references.get(int(round(stamp * NANO)), math.nan) for stamp in t]
+        return {**trajectory_metrics(t, plant[0], plant[1], None, amplitude),
+                **plant_tracking(t, plant[0], plant[2], amplitude, reference)}
 
     @staticmethod
     def _grade(metrics: dict, amplitude: float, values: dict) -> tuple[str, str]:
@@ -255,13 +256,16 @@ class PidocMonitor(Node):
 
     def _input(self) -> None:
         """What came in, and what was dropped: WARN while something was since the last one."""
-        dropped = self._rejected + self._timeline.dropped
-        total = sum(dropped.values()) + self._unpaired_dropped
-        values = {"samples_received": self._received, "samples_accepted": self._accepted,
+        dropped = self._plant.dropped
+        truth_dropped = sum(self._truth.dropped.values())
+        total = sum(dropped.values()) + truth_dropped + self._unpaired_dropped
+        values = {"samples_received": self._plant.received,
+                  "samples_accepted": self._plant.accepted,
                   "samples_dropped": sum(dropped.values()),
                   **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
-                  "samples_missing": self._timeline.missing,
-                  "buffer_restarts": self._timeline.restarts,
+                  "samples_missing": self._plant.timeline.missing,
+                  "buffer_restarts": self._plant.timeline.restarts,
+                  "truth_received": self._truth.received, "truth_dropped": truth_dropped,
                   "trajectories_received": self._trajectories,
                   "trajectories_unpaired_dropped": self._unpaired_dropped,
                   "windows_waiting": len(self._awaiting_plant), "reports": self.reports}
@@ -277,6 +281,51 @@ class PidocMonitor(Node):
         self._input()
         flush(self._pub)
         return code
+
+
+class _PlantSamples:
+    """One stream of the plant's samples (vdp/charge, or vdp/truth): its time base, what was
+    dropped, and its latest PLANT_HISTORY samples, in order."""
+
+    def __init__(self):
+        self.timeline = Timeline()
+        self.rejected = Counter()
+        self.received = self.accepted = 0
+        self.t: list[float] = []
+        self._values: list[tuple[float, float, float]] = []      # x, x', applied u
+
+    @property
+    def latest(self) -> float:
+        return self.t[-1] if self.t else -math.inf
+
+    @property
+    def dropped(self) -> Counter:
+        return self.rejected + self.timeline.dropped
+
+    def take(self, msg: JointState, bound: float) -> bool:
+        """Whether the message gave samples to use."""
+        self.received += 1
+        sample = sample_from(msg, bound)
+        if isinstance(sample, str):
+            self.rejected[sample] += 1
+            return False
+        restarted, samples = self.timeline.admit(sample)
+        if restarted:                                     # the simulator was reset
+            self.t.clear()
+            self._values.clear()
+        for s in samples:
+            self.accepted += 1
+            self.t.append(s.t)
+            self._values.append((s.x, s.x_dot, 0.0 if math.isnan(s.effort) else s.effort))
+        if len(self.t) > PLANT_HISTORY:
+            del self.t[:PLANT_HISTORY // 10], self._values[:PLANT_HISTORY // 10]
+        return bool(samples)
+
+    def over(self, start: float, end: float) -> tuple[np.ndarray, np.ndarray]:
+        """The samples from `start` to `end`: their times, and (x, x', u) as rows."""
+        lo = bisect.bisect_left(self.t, start - 1e-9)
+        hi = bisect.bisect_right(self.t, end + 1e-9)
+        return np.array(self.t[lo:hi]), np.array(self._values[lo:hi]).reshape(-1, 3).T
 
 
 class _ReportWriter:
