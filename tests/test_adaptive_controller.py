@@ -1,11 +1,14 @@
 """Adaptive control on real processes: a vdp_controller with mu_source = pinn or least_squares
 takes pidoc's estimates of mu from pidoc/model as its model, from the next sample on; refuses
 estimates that no circuit has (counted, the one in use stays); switches source at run time at
-once; and with mu_source = parameter ignores the models, as before.
+once; and with mu_source = parameter ignores the models, as before. With wait_for_model = N
+it holds the answer to every N-th sample (and those after it, in order) until a new estimate
+is accepted, or model_wait_timeout passes.
 
 The test plays pidoc and the simulator: it publishes the models and the samples itself, and
 waits for each effect (a command, a status) before the next step."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from sensor_msgs.msg import JointState
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.identification import Estimate
+from pidoc_ros.ros.controller_node import Hold, ModelWaits
 from pidoc_ros.ros.graph import (
     COMMAND_QOS,
     CONTROLLER_TASK,
@@ -89,26 +93,56 @@ class Controller:
         self.listener.wait_for(found, WAIT_S, "the next status")
         return found(None)
 
-    def command(self) -> tuple[float, float]:
-        """Publish the next sample at (X, X_DOT); the force of its command, and its time."""
+    def publish_sample(self, acked: bool = True) -> float:
+        """Publish the next sample at (X, X_DOT), without waiting for its command; its time.
+        `acked`: return once the controller's reader has it (acknowledged)."""
         sample = JointState(name=["vdp"], position=[X], velocity=[X_DOT], effort=[0.0])
         sample.header.stamp = to_time(self.next * DT)
         self.next += 1
-        stamp, t = nanoseconds(sample.header.stamp), seconds(sample.header.stamp)
-
-        def answer(messages):
-            return next((c for c in messages["command"] if nanoseconds(c.header.stamp) == stamp),
-                        None)
         self.samples.publish(sample)
-        self.listener.wait_for(answer, WAIT_S, f"the command for t = {t:.2f}")
-        command = answer(self.listener.messages)
-        assert command.position[0] == pytest.approx(AMPLITUDE * math.sin(t), rel=1e-12)
-        return command.effort[0], t
+        if acked:
+            assert self.samples.wait_for_all_acked(Duration(seconds=WAIT_S))
+        return seconds(sample.header.stamp)
 
-    def assert_command_uses(self, mu: float) -> None:
-        u, t = self.command()
+    def answered(self, t: float) -> JointState | None:
+        """The command for the sample at `t`, if it has come."""
+        stamp = nanoseconds(to_time(t))
+        return next((c for c in self.listener.messages["command"]
+                     if nanoseconds(c.header.stamp) == stamp), None)
+
+    def answer(self, t: float) -> float:
+        """The force of the command for the sample at `t`, waited for."""
+        self.listener.wait_for(lambda _messages: self.answered(t), WAIT_S,
+                               f"the command for t = {t:.2f}")
+        command = self.answered(t)
+        assert command.position[0] == pytest.approx(AMPLITUDE * math.sin(t), rel=1e-12)
+        return command.effort[0]
+
+    def command(self) -> tuple[float, float]:
+        """Publish the next sample; the force of its command, and its time."""
+        t = self.publish_sample(acked=False)
+        return self.answer(t), t
+
+    def assert_command_uses(self, mu: float, t: float | None = None) -> None:
+        """The command for the next sample (or for the one at `t`, published) uses mu."""
+        u, t = self.command() if t is None else (self.answer(t), t)
         expected, _ = control(LAW, desired_reference(t, AMPLITUDE), X, X_DOT, Gains(mu_model=mu))
         assert u == pytest.approx(expected, rel=1e-12, abs=1e-12), f"not mu_model = {mu}"
+
+    def assert_held(self, holds: int, *times: float,
+                    after: DiagnosticStatus | None = None) -> DiagnosticStatus:
+        """The controller holds its `holds`-th answer, and none for `times` has come: checked
+        on the status after one already waiting (or after `after`), so that the samples
+        acknowledged before are taken (the executor takes every ready event before the next
+        timer period)."""
+        if after is None:
+            after = self.status_where(lambda s: s["waiting_for_model"] == "true"
+                                      and s["model_waits"] == str(holds), "an answer held")
+        status = self.status_after(after)
+        assert status_values(status)["model_waits"] == str(holds)
+        assert status_values(status)["waiting_for_model"] == "true"
+        assert all(self.answered(t) is None for t in times), "an answer came while held"
+        return status
 
     def publish_model(self, estimates: dict, edit=None) -> int:
         """A pidoc/model message for the next window; `edit` changes it before it goes.
@@ -221,7 +255,7 @@ def test_the_controller_follows_the_estimates_of_its_source_and_refuses_impossib
 
 
 def test_with_mu_source_parameter_the_models_change_nothing():
-    ctl = Controller("/fixed", mu_model=1.3)
+    ctl = Controller("/fixed", mu_model=1.3, wait_for_model=1)        # never waits here
     try:
         ctl.publish_model({"pinn": estimate(1.5), "least_squares": estimate(1.2)})
         ctl.publish_model({"pinn": estimate(math.nan), "least_squares": estimate(-1.0)})
@@ -234,5 +268,94 @@ def test_with_mu_source_parameter_the_models_change_nothing():
         assert (values["mu_source"], values["mu_model"], values["model_window"]) \
             == ("parameter", "1.3", "-1")
         assert values["model_updates"] == "0" and values["model_rejected"] == "0"
+        assert values["model_waits"] == "0" and values["waiting_for_model"] == "false"
     finally:
         ctl.stop()
+
+
+def command_times(ctl: Controller) -> list[float]:
+    return [round(seconds(c.header.stamp), 6) for c in ctl.listener.messages["command"]]
+
+
+def test_every_third_answer_waits_for_a_new_estimate_and_those_after_it_wait_behind_it():
+    ctl = Controller("/waiting", mu_source="pinn", wait_for_model=3)
+    try:
+        # samples 1 and 2 at once, with the parameter
+        ctl.assert_command_uses(1.0)
+        ctl.assert_command_uses(1.0)
+        # sample 3 ends pidoc's window: held; sample 4 waits behind it
+        third, fourth = ctl.publish_sample(), ctl.publish_sample()
+        values = status_values(ctl.assert_held(1, third, fourth))
+        assert values["samples_answered"] == "2"
+
+        window = ctl.publish_model({"pinn": estimate(1.5), "least_squares": estimate(1.2)})
+        ctl.assert_command_uses(1.5, third)
+        ctl.assert_command_uses(1.5, fourth)
+        assert command_times(ctl)[-2:] == [round(third, 6), round(fourth, 6)]
+        released = status_values(ctl.status_where(
+            lambda s: s["samples_answered"] == "4" and s["waiting_for_model"] == "false",
+            "the held answers sent"))
+        assert released["model_waits"] == "1" and released["model_waits_timed_out"] == "0"
+        assert float(released["model_wait_s"]) > 0.0
+
+        # an estimate refused does not release the next hold (sample 6); one accepted does
+        ctl.assert_command_uses(1.5)
+        sixth = ctl.publish_sample()
+        ctl.assert_held(2, sixth)
+        ctl.publish_model({"pinn": estimate(math.nan), "least_squares": estimate(1.2)})
+        refused = ctl.status_where(lambda s: s["model_rejected"] == "1", "the NaN refused")
+        values = status_values(ctl.assert_held(2, sixth, after=refused))
+        assert values["mu_model"] == "1.5" and values["samples_answered"] == "5"
+        ctl.publish_model({"pinn": estimate(1.7), "least_squares": estimate(1.2)})
+        ctl.assert_command_uses(1.7, sixth)
+
+        # switched off at run time: the answer held (sample 9) goes at once
+        ctl.assert_command_uses(1.7)
+        ctl.assert_command_uses(1.7)
+        ninth = ctl.publish_sample()
+        ctl.assert_held(3, ninth)
+        ctl.set("wait_for_model", 0)
+        ctl.assert_command_uses(1.7, ninth)
+        for _ in range(3):                              # samples 10 to 12: none held
+            ctl.assert_command_uses(1.7)
+        assert command_times(ctl) == [round(k * DT, 6) for k in range(1, 13)]
+    finally:
+        output = ctl.stop()
+    assert "holding the answer to t = 0.03 s until a new pinn estimate comes" in output
+    released = r"the answer to t = {} s released after \d+\.\d s {}"
+    assert re.search(released.format("0.03", f"by window {window}'s estimate"), output)
+    assert re.search(released.format("0.06", f"by window {window + 2}'s estimate"), output)
+    assert re.search(released.format("0.09", "as waiting for models is off"), output)
+
+
+def test_past_model_wait_timeout_the_held_answer_goes_with_the_model_in_use():
+    ctl = Controller("/timeout", mu_source="pinn", wait_for_model=3, model_wait_timeout=0.5)
+    try:
+        ctl.publish_model({"pinn": estimate(1.5), "least_squares": estimate(1.2)})
+        ctl.assert_command_uses(1.5)
+        ctl.assert_command_uses(1.5)
+        ctl.assert_command_uses(1.5)                     # held, then sent with the old model
+        status = ctl.status_where(lambda s: s["model_waits_timed_out"] == "1",
+                                  "the wait timed out")
+        values = status_values(status)
+        assert status.level == DiagnosticStatus.WARN, status.message
+        assert values["model_waits"] == "1" and values["waiting_for_model"] == "false"
+        assert float(values["model_wait_s"]) >= 0.5
+    finally:
+        output = ctl.stop()
+    assert re.search(r"t = 0\.03 s released after \d+\.\d s by model_wait_timeout \(0\.5 s\)",
+                     output)
+    assert "no new pinn estimate came within model_wait_timeout: answered t = 0.03 s" in output
+
+
+def test_model_waits_keep_the_order_and_bound_what_waits_behind_a_held_answer():
+    waits = ModelWaits(limit=3)
+    waits.add("a", 0.01, updates=0)                  # held
+    for item in "bcd":
+        waits.add(item, 0.02)
+    assert (len(waits), waits.dropped) == (3, 1)     # b, the oldest behind a, dropped
+    assert waits.due(0, now=10.0, timeout=1.0) == ([], [Hold(0.01)])
+    assert waits.waiting and waits.waits == 1
+    assert waits.due(0, now=10.5, timeout=1.0) == ([], [])       # neither model nor timeout
+    assert waits.due(1, now=12.0, timeout=1.0) == (["a", "c", "d"], [Hold(0.01, 2.0, "model")])
+    assert not waits.waiting and waits.held_s(99.0) == 2.0 and waits.timed_out == 0

@@ -13,7 +13,6 @@ domains (a row whose figures depend on CPU load runs alone).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import sys
@@ -24,11 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
-from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.paper.sweep import SweepProgress
 
 from .compare_tables import tables_text, write_figure
-from .episodes import LoopSpec, run_loop
+from .episodes import LoopSpec, run_loop, window_figures
 from .flags import OneLineParser
 from .processes import Child, chosen_domain, start, stop_on_signals
 
@@ -49,25 +47,25 @@ class Row:
     alone: bool = False                                  # its figures depend on CPU load
     episodes: int = 0                                    # controlled episodes after episode 0
     samples: int | None = None                           # per episode; None: --samples
-    drift: tuple[float, float] | None = None             # (t, mu): the plant's mu set at t
+    drift: float | None = None     # the plant's mu from the episode's second half on
     table: str = "control"                               # control, adaptive, identification
 
 
 FOLLOW_PIDOC = {"reference": "trajectory"}
 PLANT_MU = 1.5                       # the mismatch, drift and identification rows' plant
-ADAPT_WINDOW = 1000                  # samples per identified window in the adaptive rows
+ADAPT_WINDOWS = 3                    # identified windows per --samples in the learning rows
 IDENTIFY = {"objective": "identify", "layers": 3, "neurons": 30, "max_iter": 1500}
 
 
 def _adaptive(name: str, label: str, source: str, **row) -> Row:
     """A row of the learning table: the controller's mu from `source`, identified per
-    ADAPT_WINDOW samples (the controller holds each window's last answer until its model
-    has come, so that the figures do not depend on how long the training takes)."""
+    window of --samples / ADAPT_WINDOWS (`loop_spec`; the controller holds each window's last
+    answer until its model has come, so that the figures do not depend on how long the
+    training takes)."""
     if source == "parameter":
         return Row(name, f"{label}, mu_model = 1", table="adaptive", **row)
     return Row(name, f"{label}, mu_source = {source}", table="adaptive",
-               controller={"mu_source": source, "wait_for_model": ADAPT_WINDOW},
-               pidoc={**IDENTIFY, "window": ADAPT_WINDOW, "hop": ADAPT_WINDOW}, **row)
+               controller={"mu_source": source}, pidoc=IDENTIFY, **row)
 
 
 def _identification(channels: str, noise: float) -> Row:
@@ -104,7 +102,7 @@ ROWS = {row.name: row for row in (
     *(_adaptive(f"mismatch_{source}", "plant mu = 1.5", source, sim={"mu": PLANT_MU})
       for source in ("parameter", "least_squares", "pinn")),
     *(_adaptive(f"drift_{source}", "plant mu 1 -> 1.5 at t = 30 s", source, samples=6000,
-                drift=(30.0, PLANT_MU)) for source in ("parameter", "least_squares", "pinn")),
+                drift=PLANT_MU) for source in ("parameter", "least_squares", "pinn")),
     *(_identification(channels, noise) for channels in ("charge_and_current", "charge")
       for noise in (0.0, 0.01, 0.05)),
 )}
@@ -173,12 +171,17 @@ def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
         pidoc = {"amplitude": AMPLITUDE, "window": samples, "hop": samples,
                  "layers": args.layers, "neurons": args.neurons, "max_iter": args.max_iter,
                  "threads": 1, "seed": args.seed, **row.pidoc}
-    if controller.get("wait_for_model"):
-        sim["lockstep_timeout"] = MODEL_WAIT_S     # the loop holds while a window trains
-        controller["model_wait_timeout"] = MODEL_WAIT_S
+    if row.table == "adaptive" and pidoc is not None:
+        window = args.samples // ADAPT_WINDOWS
+        pidoc.update(window=window, hop=window)
+        # the loop holds while a window trains
+        controller.update(wait_for_model=window, model_wait_timeout=MODEL_WAIT_S)
+        sim["lockstep_timeout"] = MODEL_WAIT_S
     episodes = (args.episodes or row.episodes) if row.episodes else 0
-    return LoopSpec(sim, controller, samples, episodes=episodes, pidoc=pidoc,
-                    drift=row.drift)
+    # the new mu from the step after the last sample of the first half (t = 30 s at the
+    # defaults), so that the identified windows either side of it see one plant each
+    drift = None if row.drift is None else ((samples // 2 - 1) * PAPER_DT, row.drift)
+    return LoopSpec(sim, controller, samples, episodes=episodes, pidoc=pidoc, drift=drift)
 
 
 def _run_dir(output_dir: Path, row: Row, seed: int) -> Path:
@@ -194,14 +197,14 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     spec = loop_spec(row, args)
     run = run_loop(spec, out, args.domain_id, lambda: bool(stopping))
     episodes = run.episodes if row.episodes == 0 else run.episodes[1:]
-    window = (row.pidoc or {}).get("hop") if row.table == "adaptive" else None
     write_whole(out / "result.json", lambda path: path.write_text(to_json({
         "row": row.name, "label": row.label, "seed": args.seed, "outcome": run.outcome,
         "directory": str(out.relative_to(args.output_dir)),
         "wall_s": time.monotonic() - started,
         "exit_codes": {c.name: c.exit_code for c in run.kids},
         "episodes": [episode.figures(AMPLITUDE) for episode in episodes],
-        "windows": window_figures(run.episodes[0], window or ADAPT_WINDOW, spec, AMPLITUDE)
+        "windows": window_figures(run.episodes[0], args.samples // ADAPT_WINDOWS, spec,
+                                  AMPLITUDE)
         if row.table == "adaptive" and run.episodes else [],
         "models": run.models, "drift_applied_at_s": run.drift_applied_at,
         "training": [episode.training for episode in run.episodes if episode.training]})))
@@ -212,29 +215,6 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     if not run.ok:
         print(f"{row.name}: {run.outcome}\n{run.failed_logs()}", file=sys.stderr)
     return EXIT_INTERRUPTED if stopping else EXIT_OK if run.ok else EXIT_FAILED
-
-
-def window_figures(episode, window: int, spec: LoopSpec, amplitude: float) -> list[dict]:
-    """The plant against Lam sin t over each identification window of an episode (t >= 2 pi,
-    as every figure here), on the measured and on the true state, with the plant's mu; and
-    over all of it from window 1 on (window "1 on")."""
-    def over(span, **labels) -> dict:
-        t = episode.t[span]
-        return {**labels, "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
-                "plant_rmse_x": plant_tracking(t, episode.x[span], episode.effort[span],
-                                               amplitude)["plant_rmse_x"],
-                "true_plant_rmse_x": plant_tracking(t, episode.x_true[span],
-                                                    episode.effort[span],
-                                                    amplitude)["plant_rmse_x"]}
-
-    def plant_mu(t0: float) -> float:
-        drift = spec.drift
-        return spec.sim["mu"] if drift is None or t0 < drift[0] else drift[1]
-
-    windows = [over(slice(first, first + window), window=index,
-                    plant_mu=plant_mu(episode.t[first]))
-               for index, first in enumerate(range(0, episode.t.size, window))]
-    return windows + [over(slice(window, None), window="1 on", plant_mu=math.nan)]
 
 
 def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain: int,

@@ -5,7 +5,8 @@ with pidoc-record recording the run into OUTPUT_DIR/bag, follows /diagnostics un
 are trained and measured (or a timeout, or a node dies), prints a summary, and shuts every
 process down: SIGINT, then SIGTERM, then kill.
 Each child also gets SIGTERM from the kernel should the demo itself die. With
-`--closed-loop`, vdp_controller joins them and the demo runs episodes (`closed_loop`).
+`--closed-loop`, vdp_controller joins them and the demo runs episodes (`closed_loop`); with
+`--adaptive`, pidoc identifies the plant and the controller adapts to it (`adaptive`).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pidoc_ros.core.files import to_json
+from pidoc_ros.core.identification import CHANNELS
 from pidoc_ros.ros import tables
 
 from .episodes import LoopSpec
@@ -52,10 +54,10 @@ class Observed:
     monitor: dict = field(default_factory=dict)
 
 
-DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise")
+DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise", "noise_current")
 DEMO_PIDOC = ("amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
               "reduction", "data_scale", "desired_loss", "dtype", "seed", "warm_start",
-              "threads", "device")
+              "threads", "device", "mu_initial")
 DEMO_DEFAULTS = {
     "dt": PAPER_DT,                 # the first window is the paper's grid
     "real_time_factor": 3.0,        # a window fills in 10 s, about as long as it trains
@@ -114,6 +116,15 @@ def build_parser() -> argparse.ArgumentParser:
     loop.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=True,
                       help="the sim waits for each sample's command (default: on)")
     add_setting_flags(loop, CONTROLLER_FLAGS)
+    learn = parser.add_argument_group("learning the plant (docs/identification.md)")
+    learn.add_argument("--adaptive", action="store_true",
+                       help="one episode of --windows windows: pidoc identifies each window "
+                       "and vdp_controller takes its mu from the estimates (try --mu 1.5 "
+                       "--window 1000 --windows 3 --layers 3 --max-iter 1500)")
+    learn.add_argument("--mu-source", choices=("pinn", "least_squares"), default="pinn",
+                       help="the estimate the controller takes (default: pinn)")
+    learn.add_argument("--identify-from", choices=CHANNELS, default=CHANNELS[0],
+                       help=f"what pidoc fits (default: {CHANNELS[0]})")
     add_setting_flags(parser.add_argument_group(tables.SIM_NODE), SIM_FLAGS)
     add_setting_flags(parser.add_argument_group(tables.PIDOC_NODE), PIDOC_FLAGS)
     return parser
@@ -350,6 +361,14 @@ def main(argv=None) -> int:
         recorder = recorder_child(out / BAG, out / "logs")
     except ValueError as error:
         parser.error(f"--output-dir {out}: {error}")
+    if args.closed_loop and args.adaptive:
+        parser.error("--closed-loop and --adaptive are two different runs: give one")
+    if args.adaptive:
+        from .adaptive import adaptive_spec, run_adaptive
+
+        spec = adaptive_spec(*({s.name: getattr(args, s.name) for s in flags} for flags in
+                               (SIM_FLAGS, PIDOC_FLAGS, CONTROLLER_FLAGS)), args, recorder)
+        return run_adaptive(spec, args, out, domain, stopping)
     if args.closed_loop:
         from .closed_loop import run_closed_loop
 

@@ -123,6 +123,29 @@ class LoopRun:
 
 
 
+def window_figures(episode, window: int, spec: LoopSpec, amplitude: float) -> list[dict]:
+    """The plant against Lam sin t over each identification window of an episode (t >= 2 pi,
+    as every figure here), on the measured and on the true state, with the plant's mu; and
+    over all of it from window 1 on (window "1 on")."""
+    def over(span, **labels) -> dict:
+        t = episode.t[span]
+        return {**labels, "t_start_s": float(t[0]), "t_end_s": float(t[-1]),
+                "plant_rmse_x": plant_tracking(t, episode.x[span], episode.effort[span],
+                                               amplitude)["plant_rmse_x"],
+                "true_plant_rmse_x": plant_tracking(t, episode.x_true[span],
+                                                    episode.effort[span],
+                                                    amplitude)["plant_rmse_x"]}
+
+    def plant_mu(t0: float) -> float:
+        drift = spec.drift
+        return spec.sim["mu"] if drift is None or t0 < drift[0] else drift[1]
+
+    windows = [over(slice(first, first + window), window=index,
+                    plant_mu=plant_mu(episode.t[first]))
+               for index, first in enumerate(range(0, episode.t.size, window))]
+    return windows + [over(slice(window, None), window="1 on", plant_mu=math.nan)]
+
+
 def run_loop(spec: LoopSpec, out: Path, domain: int,
              stop: Callable[[], bool] = lambda: False,
              on_episode: Callable[[Episode], None] = lambda episode: None,

@@ -13,6 +13,12 @@ the next sample on (the parameter until one comes). An estimate that is not fini
 or above `model_mu_limit` (or missing, or not a number) is refused and counted, and the one in
 use stays. Every estimate of either source that passes is kept, so that switching `mu_source`
 at run time takes effect at once; with mu_source = parameter they change nothing.
+
+With `wait_for_model` = N > 0 (and mu_source pinn or least_squares) the answer to every N-th
+sample taken is held until an estimate of mu_source has been accepted since that sample came,
+or for `model_wait_timeout` (then the model in use answers, counted); the samples after it
+wait behind it, in order. In lock-step, with pidoc's window = hop = N, each window's model is
+then in force from the answer to the sample that ends it, however long pidoc takes.
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ import math
 import sys
 import time
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -50,6 +56,79 @@ HELD_LIMIT = 20000                   # commands held at most; past it the oldest
 LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
 REFUSED_LOG_PERIOD_S = 5.0           # at most one warning of a refused model per period
 NO_WINDOW = -1                       # model_window: the parameter in use, or no frame_id
+MODEL_CHECK_S = 0.01                 # how often a held answer checks model_wait_timeout
+
+
+@dataclass(frozen=True)
+class Hold:
+    """The hold on the answer to the sample at `t` began (held_s None), or ended after held_s
+    seconds, `by` "model" (a new estimate), "timeout" or "off" (waiting was switched off)."""
+    t: float
+    held_s: float | None = None
+    by: str = ""
+
+
+class ModelWaits:
+    """The samples whose answers wait for a model, in order: a held one until the count of
+    accepted estimates has risen past what it was when the sample came, or `timeout` has
+    passed since its hold began; those after it behind it, at most `limit` in all (past it
+    the oldest behind the held one is dropped). Pure: the node says what came and when,
+    answers what this hands back and logs the holds."""
+
+    def __init__(self, limit: int = HELD_LIMIT):
+        self._queue: deque[tuple[object, float, int | None]] = deque()
+        self._limit = limit
+        self._began: float | None = None            # when the head's hold began; None: none
+        self.waits = self.timed_out = self.dropped = 0
+        self._held_s = 0.0                           # of the holds that ended
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+    @property
+    def waiting(self) -> bool:
+        return self._began is not None
+
+    def held_s(self, now: float) -> float:
+        """Wall seconds held in all, the hold going on included."""
+        return self._held_s + (now - self._began if self._began is not None else 0.0)
+
+    def add(self, item, t: float, updates: int | None = None) -> None:
+        """Queue `item`, the sample at `t`; to hold it, `updates`: the estimates accepted."""
+        if len(self._queue) == self._limit:
+            del self._queue[1]
+            self.dropped += 1
+        self._queue.append((item, t, updates))
+
+    def due(self, updates: int, now: float, timeout: float | None) -> tuple[list, list[Hold]]:
+        """The items to answer now, in order, and the holds that began or ended on the way;
+        `timeout` None: waiting is off (mu_source parameter, or wait_for_model 0)."""
+        items, holds = [], []
+        while self._queue:
+            item, t, came_with = self._queue[0]
+            if came_with is not None:
+                by = self._ended_by(updates > came_with, now, timeout)
+                if not by:
+                    if not self.waiting:
+                        self._began, self.waits = now, self.waits + 1
+                        holds.append(Hold(t))
+                    break
+                if self.waiting:
+                    held, self._began = now - self._began, None
+                    self._held_s += held
+                    self.timed_out += by == "timeout"
+                    holds.append(Hold(t, held, by))
+            self._queue.popleft()
+            items.append(item)
+        return items, holds
+
+    def _ended_by(self, new_model: bool, now: float, timeout: float | None) -> str:
+        """Why the hold on the head ends now; "" while it stays."""
+        if new_model:
+            return "model"
+        if timeout is None:
+            return "off"
+        return "timeout" if self.waiting and now - self._began >= timeout else ""
 
 
 class VdpController(Node):
@@ -69,6 +148,8 @@ class VdpController(Node):
         self._answered = self._saturations = self._reference_missing = 0
         self._samples_dropped = self._trajectories_rejected = self._trajectories = 0
         self._held: deque[JointState] = deque()
+        self._samples_taken = 0                          # answered, or waiting to be
+        self._waits = ModelWaits()
         self._commands_held = self._commands_dropped = 0
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
@@ -84,6 +165,8 @@ class VdpController(Node):
         steady_timer(self, STATUS_PERIOD_S, self._status)
         self._retry = steady_timer(self, HELD_CHECK_S, self._send_held)
         self._retry.cancel()                                 # runs only while some are held
+        self._model_check = steady_timer(self, MODEL_CHECK_S, self._answer_waiting)
+        self._model_check.cancel()                           # runs only while one waits
         self._joining = steady_timer(self, HELD_CHECK_S, self._join)
         self.get_logger().info(
             f"{self._law} on {self.resolve_topic_name(graph.CHARGE)} -> "
@@ -113,6 +196,8 @@ class VdpController(Node):
         self._gains = Gains(values["kp"], values["kd"], self._model_mu(), values["u_max"])
         self._wait_for_readers = values["wait_for_readers"]
         self._sample_bound = values["sample_bound"]
+        self._wait_for_model = values["wait_for_model"]
+        self._model_wait_timeout = values["model_wait_timeout"]
 
     def _estimate_in_use(self) -> tuple[float, int] | None:
         """(mu, window) of the latest estimate of mu_source accepted; None: the parameter."""
@@ -140,6 +225,8 @@ class VdpController(Node):
             self.get_logger().info(
                 f"mu_model parameter set to {self._mu_parameter:g}: not in use while "
                 f"mu_source = {self._mu_source}; mu_model stays {self._model_text()}")
+        if self._waits.waiting:                  # waiting switched off, or a shorter timeout
+            self._answer_waiting()
 
     def _on_model(self, msg: DiagnosticArray) -> None:
         """Keep each source's estimate that passes; count and log those of mu_source."""
@@ -165,6 +252,8 @@ class VdpController(Node):
                     f"mu_model stays {self._model_text()} ({self._model_rejected} refused in "
                     "all)", throttle_duration_sec=REFUSED_LOG_PERIOD_S)
         self._gains = replace(self._gains, mu_model=self._model_mu())
+        if self._waits.waiting:
+            self._answer_waiting()
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -185,6 +274,49 @@ class VdpController(Node):
         if isinstance(sample, str) or math.isnan(sample.x_dot):     # the laws need x'
             self._samples_dropped += 1
             return
+        self._samples_taken += 1
+        hold = self._waits_for_model() and self._samples_taken % self._wait_for_model == 0
+        if not hold and not self._waits:
+            self._answer(msg, sample, started)
+            return
+        self._waits.add((msg, sample), sample.t, self._model_updates if hold else None)
+        self._answer_waiting()
+
+    def _waits_for_model(self) -> bool:
+        return self._wait_for_model > 0 and self._mu_source != "parameter"
+
+    def _answer_waiting(self) -> None:
+        """Answer the samples waiting, in order, up to a held one that still waits."""
+        timeout = self._model_wait_timeout if self._waits_for_model() else None
+        answers, holds = self._waits.due(self._model_updates, time.monotonic(), timeout)
+        for hold in holds:
+            self._log_hold(hold)
+        for msg, sample in answers:
+            self._answer(msg, sample, time.perf_counter())
+        if not self._waits.waiting:
+            self._model_check.cancel()
+        elif self._model_check.is_canceled():
+            self._model_check.reset()
+
+    def _log_hold(self, hold: Hold) -> None:
+        log, source = self.get_logger(), self._mu_source
+        if hold.held_s is None:
+            log.info(f"holding the answer to t = {hold.t:.2f} s until a new {source} "
+                     "estimate comes")
+            return
+        estimate = self._estimate_in_use()
+        by = {"model": f"by window {estimate[1]}'s estimate" if estimate else "by an estimate",
+              "timeout": f"by model_wait_timeout ({self._model_wait_timeout:g} s)",
+              "off": "as waiting for models is off"}[hold.by]
+        log.info(f"the answer to t = {hold.t:.2f} s released after {hold.held_s:.1f} s {by}; "
+                 f"mu_model {self._model_text()}")
+        if hold.by == "timeout":
+            log.warning(f"no new {source} estimate came within model_wait_timeout: answered "
+                        f"t = {hold.t:.2f} s with mu_model {self._model_text()} "
+                        f"({self._waits.timed_out} timed out in all)",
+                        throttle_duration_sec=REFUSED_LOG_PERIOD_S)
+
+    def _answer(self, msg: JointState, sample, started: float) -> None:
         command = self._command(sample.t, sample.x, sample.x_dot)
         command.header.stamp = msg.header.stamp
         self._send(command)
@@ -239,18 +371,25 @@ class VdpController(Node):
                   "trajectories_received": self._trajectories,
                   "trajectories_rejected": self._trajectories_rejected,
                   "commands_held": self._commands_held,
-                  "commands_dropped": self._commands_dropped,
+                  "commands_dropped": self._commands_dropped + self._waits.dropped,
                   "mu_source": self._mu_source, "mu_model": float(self._model_mu()),
                   "model_updates": self._model_updates, "model_rejected": self._model_rejected,
                   "model_window": NO_WINDOW if estimate is None else estimate[1],
+                  "model_waits": self._waits.waits,
+                  "model_waits_timed_out": self._waits.timed_out,
+                  "model_wait_s": self._waits.held_s(time.monotonic()),
+                  "waiting_for_model": "true" if self._waits.waiting else "false",
                   "latency_p50_ms": float(np.percentile(latencies, 50)) if latencies.size
                   else math.nan,
                   "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size
                   else math.nan}
-        (refused,) = self._rejections.since_last(self._model_rejected)
-        level = "WARN" if self._reference_missing or self._samples_dropped or refused else "OK"
+        refused, timed_out = self._rejections.since_last(self._model_rejected,
+                                                         self._waits.timed_out)
+        level = "WARN" if (self._reference_missing or self._samples_dropped or refused
+                           or timed_out) else "OK"
         message = f"{self._law}, {self._reference}, mu_model {self._model_mu():g}" + (
-            f", models refused: {refused}" if refused else "")
+            f", models refused: {refused}" if refused else "") + (
+            f", model waits timed out: {timed_out}" if timed_out else "")
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))
@@ -260,6 +399,9 @@ class VdpController(Node):
         if self._held:
             self.get_logger().warning(f"stopping with {len(self._held)} commands unsent (no "
                                       "reader matched, or a full one)")
+        if self._waits:
+            self.get_logger().warning(f"stopping with {len(self._waits)} samples unanswered "
+                                      "(waiting for a model)")
         self._status()
         flush(self._command_pub, self._diagnostics_pub)
         return EXIT_OK

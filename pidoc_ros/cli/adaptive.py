@@ -1,0 +1,93 @@
+"""`pidoc-demo --adaptive`: the controller learns the circuit from pidoc's identification,
+window by window.
+
+One episode of `--windows` windows of `--window` samples, in lock-step: vdp_sim (the plant's
+mu is `--mu`), pidoc identifying each window (objective = identify), and vdp_controller
+(feedback linearisation following Lam sin t) taking its mu from pidoc/model (`--mu-source`),
+`--mu-model` until the first estimate. The controller holds its answer to each window's last
+sample until that window's model has come, so the run repeats however long the training
+takes. Prints one row per window, with both estimators' mu beside the plant's error.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from pidoc_ros.core.control import model_problem
+from pidoc_ros.core.files import to_json, write_whole
+from pidoc_ros.ros import tables
+
+from .episodes import LoopSpec, run_loop, window_figures
+from .processes import BAG, Child, print_recording
+from .progress import TrainingProgress
+from .text import cell
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+MODEL_WAIT_S = 300.0            # a held lock-step waits this long for a window's model
+ESTIMATE_KEYS = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
+HEADER = ("| window | t (s) | network's mu_hat | least squares' mu_hat | mu_model in force "
+          "| plant RMSE vs Lam sin t / Lam | on the true state / Lam |")
+
+
+def adaptive_spec(sim: dict, pidoc: dict, controller: dict, args: argparse.Namespace,
+                  recorder: Child) -> LoopSpec:
+    """The demo's graph with pidoc identifying and the controller adapting."""
+    samples = args.window * args.windows
+    return LoopSpec(
+        {**sim, "lockstep": True, "lockstep_timeout": MODEL_WAIT_S},
+        {**controller, "reference": "desired", "amplitude": args.amplitude,
+         "mu_source": args.mu_source, "wait_for_model": args.window,
+         "model_wait_timeout": MODEL_WAIT_S},
+        samples, pidoc={**pidoc, "objective": "identify", "hop": args.window,
+                        "identify_from": args.identify_from},
+        recorder=recorder)
+
+
+def models_in_force(models: dict, windows: int, source: str, mu_model: float) -> list[float]:
+    """The mu the controller used in each window: mu_model until the first estimate, then
+    the last one it accepted (each window's model is in force from the window after)."""
+    in_force, mu = [], mu_model
+    limit = next(s.default for s in tables.CONTROLLER_PARAMETERS if s.name == "model_mu_limit")
+    for index in range(windows):
+        in_force.append(mu)
+        estimate = float(models.get(index, {}).get(ESTIMATE_KEYS[source], "nan"))
+        if model_problem(estimate, limit) is None:
+            mu = estimate
+    return in_force
+
+
+def run_adaptive(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: int,
+                 stopping: list[int]) -> int:
+    print(f"pidoc-demo --adaptive: domain {domain}, plant mu = {spec.sim['mu']:g}, "
+          f"mu_model {args.mu_model:g} until pidoc's first {args.mu_source} estimate, "
+          f"{args.windows} windows of {args.window} samples identified from the "
+          f"{args.identify_from.replace('_', ' ')}; logs in {out / 'logs'}", flush=True)
+    started = time.monotonic()
+    run = run_loop(spec, out, domain, lambda: bool(stopping),
+                   progress=TrainingProgress(args.window))
+    codes = {c.name: c.exit_code for c in run.kids}
+    rows = []
+    if run.episodes:
+        figures = window_figures(run.episodes[0], args.window, spec, args.amplitude)[:-1]
+        in_force = models_in_force(run.models, len(figures), args.mu_source, args.mu_model)
+        print(f"\n{HEADER}\n" + "|---" * (HEADER.count("|") - 1) + "|")
+        for window, mu in zip(figures, in_force):
+            model = run.models.get(window["window"], {})
+            rows.append({**window, "mu_model_in_force": mu, "model": model})
+            print(f"| {window['window']} | {window['t_start_s']:.1f}-{window['t_end_s']:.1f} "
+                  f"| {cell(model.get('mu_pinn'), '.5g')} "
+                  f"| {cell(model.get('mu_least_squares'), '.5g')} | {mu:.5g} "
+                  f"| {cell(100 * window['plant_rmse_x'] / args.amplitude, '.3g')}% "
+                  f"| {cell(100 * window['true_plant_rmse_x'] / args.amplitude, '.3g')}% |")
+    print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")
+    write_whole(out / "summary.json", lambda path: path.write_text(to_json({
+        "outcome": run.outcome, "exit_codes": codes, "windows": rows,
+        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in run.kids}})))
+    print(f"summary: {out / 'summary.json'}")
+    print_recording(out / BAG, spec.recorder)
+    if not run.ok:
+        print(run.failed_logs())
+    if stopping:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if run.ok else EXIT_FAILED
