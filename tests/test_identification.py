@@ -104,7 +104,7 @@ def test_a_free_window_is_identified_too():
     problem = IdentifyProblem(cfg, t, x, v, np.zeros_like(t), mu_initial=1.0)
     estimate = problem.estimate(train(problem).theta)
     assert abs(estimate.mu - MU) / MU <= 0.005, estimate
-    # the relaxation oscillation's sharp turns bias the filters' cubics: 0.62% at 51 samples
+    # the relaxation oscillation's sharp turns bias the filters' cubics: 0.6% at 51 samples
     least_squares = least_squares_mu(t, x, v, np.zeros_like(t))
     assert abs(least_squares.mu - MU) / MU <= 0.01, least_squares
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
+from pidoc_ros.core.identification import least_squares_mu
 from pidoc_ros.paper.sweep import SweepProgress
 
 from .compare_tables import tables_text, write_figure
@@ -34,6 +35,7 @@ EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 PAPER_DT = 30.0 / 2999.0
 AMPLITUDE = 2.0
 POLL_S = 0.2
+WIDE_SAVGOL_WINDOW = 101
 MODEL_WAIT_S = 300.0                 # a held lock-step waits this long for a window's model
 
 
@@ -167,6 +169,8 @@ def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
     controller = {"law": "feedback_linearization", "reference": "desired",
                   "amplitude": AMPLITUDE, "mu_model": 1.0, **row.controller}
     pidoc = None
+    if row.table == "identification":
+        sim["seed"] = args.seed          # each seed a noise of its own, for both estimators
     if row.pidoc is not None:
         pidoc = {"amplitude": AMPLITUDE, "window": samples, "hop": samples,
                  "layers": args.layers, "neurons": args.neurons, "max_iter": args.max_iter,
@@ -197,6 +201,7 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     spec = loop_spec(row, args)
     run = run_loop(spec, out, args.domain_id, lambda: bool(stopping))
     episodes = run.episodes if row.episodes == 0 else run.episodes[1:]
+    wide = _least_squares_wide(row, run.episodes)
     write_whole(out / "result.json", lambda path: path.write_text(to_json({
         "row": row.name, "label": row.label, "seed": args.seed, "outcome": run.outcome,
         "directory": str(out.relative_to(args.output_dir)),
@@ -207,6 +212,7 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
                                   AMPLITUDE)
         if row.table == "adaptive" and run.episodes else [],
         "models": run.models, "drift_applied_at_s": run.drift_applied_at,
+        "least_squares_wide": wide,
         "training": [episode.training for episode in run.episodes if episode.training]})))
     np.savez(out / "episodes.npz", **{f"{name}_{episode.index}": getattr(episode, name)
                                       for episode in run.episodes
@@ -215,6 +221,18 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     if not run.ok:
         print(f"{row.name}: {run.outcome}\n{run.failed_logs()}", file=sys.stderr)
     return EXIT_INTERRUPTED if stopping else EXIT_OK if run.ok else EXIT_FAILED
+
+
+def _least_squares_wide(row: Row, episodes) -> dict | None:
+    """For an identification row, least squares again on the samples pidoc had, with the
+    wider filter that wins from the charge alone under noise (docs/identification.md)."""
+    if row.table != "identification" or not episodes:
+        return None
+    e = episodes[0]
+    estimate = least_squares_mu(e.t, e.x, e.x_dot, e.effort, row.pidoc["identify_from"],
+                                WIDE_SAVGOL_WINDOW)
+    return {"savgol_window": WIDE_SAVGOL_WINDOW, "mu": estimate.mu,
+            "standard_error": estimate.standard_error}
 
 
 def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain: int,

@@ -97,8 +97,12 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
     for runs, first, figures in _entries(results, names, "windows", lines, 8):
         window = first["window"]
         mu = "" if isinstance(window, str) else f"{first['plant_mu']:g}"
+        drifts = sorted({run["drift_applied_at_s"] for run in runs if run["drift_applied_at_s"]})
+        taken = f" (mu set after t = {', '.join(f'{t:.3f}' for t in drifts)} s)" if drifts \
+            else ""
         lines.append(
-            f"| {_label(runs)} | {window} | {first['t_start_s']:.1f}-{first['t_end_s']:.1f} "
+            f"| {_label(runs)}{taken} | {window} "
+            f"| {first['t_start_s']:.1f}-{first['t_end_s']:.1f} "
             f"| {mu} | {_spread(_model(runs, window, 'mu_pinn'), '.5g')} "
             f"| {_spread(_model(runs, window, 'mu_least_squares'), '.5g')} "
             f"| {_percent(_values(figures, 'plant_rmse_x'), AMPLITUDE)} "
@@ -109,17 +113,19 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
 def identification_lines(results: dict[str, list[dict]], names: list[str],
                          plant_mu: float) -> list[str]:
     lines = ["| measured, noise on each | least squares: abs(mu_hat - mu) / mu | its standard "
-             "error | network: abs(mu_hat - mu) / mu | its residual RMS |",
-             "|---" * 5 + "|"]
+             "error | least squares, 101-sample filter | network: abs(mu_hat - mu) / mu "
+             "| its residual RMS |", "|---" * 6 + "|"]
     for name in names:
         runs = results[name]
         if (failed := _failed(runs)) is not None:
-            lines.append(f"| {_label(runs)} | {failed} | | | |")
+            lines.append(f"| {_label(runs)} | {failed} | | | | |")
             continue
         pinn, least_squares = (_model(runs, 0, key) for key in ("mu_pinn", "mu_least_squares"))
+        wide = np.array([run["least_squares_wide"]["mu"] for run in runs])
         lines.append(
-            f"| {_label(runs)} | {_percent(np.abs(least_squares[:1] - plant_mu), plant_mu)} "
-            f"| {_median(_model(runs, 0, 'mu_least_squares_standard_error')[:1], '.2g')} "
+            f"| {_label(runs)} | {_percent(np.abs(least_squares - plant_mu), plant_mu)} "
+            f"| {_median(_model(runs, 0, 'mu_least_squares_standard_error'), '.2g')} "
+            f"| {_percent(np.abs(wide - plant_mu), plant_mu)} "
             f"| {_percent(np.abs(pinn - plant_mu), plant_mu)} "
             f"| {_median(_model(runs, 0, 'mu_pinn_residual_rms'), '.2g')} |")
     return lines

@@ -18,9 +18,11 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 CHANNELS = ("charge_and_current", "charge")
-# 51 samples (0.5 s at the paper's dt, a twelfth of the period): the smallest window whose
-# x'' from the charge alone stays usable at 5% noise (docs/identification.md has the sweep);
-# on clean data it costs nothing measurable
+# 51 samples (0.5 s at the paper's dt, a twelfth of the period). No one window is best: a
+# wider one smooths noise better but bends its cubics round the circuit's sharp turns. On
+# the controlled circuit 101 samples cut the error from the charge alone at 5% noise from 9%
+# to 1%; on the free circuit at mu = 1.5 they are 6% off even from both clean channels,
+# where 51 are 0.6% off (docs/identification.md has the sweeps)
 SAVGOL_WINDOW = 51
 SAVGOL_ORDER = 3
 # the plant's residual against the data term in the network's loss (docs/identification.md)
