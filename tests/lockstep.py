@@ -1,0 +1,55 @@
+"""The lock-step loop of `pidoc-compare` in one process, step for step as the graph runs it:
+vdp_sim's stepper and noise draws, vdp_controller's law on the measured sample, the command
+held over the next step, stamps through nanoseconds. A row's deterministic figures come out
+in a second or two, to the digits the graph gives."""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from pidoc_ros.core.control import Gains, control, desired_reference
+from sim_node.vdp import VdpStepper
+
+NANO = 1_000_000_000
+PAPER_DT = 30.0 / 2999.0
+
+
+@dataclass
+class Loop:
+    t: np.ndarray              # the samples' stamps, as the nodes read them
+    x: np.ndarray              # the published (measured) charge
+    x_dot: np.ndarray          # the published current
+    x_true: np.ndarray
+    effort: np.ndarray         # the force over the step that led to each sample
+
+
+def stamp_seconds(seconds: float) -> float:
+    total = int(round(seconds * NANO))
+    return total // NANO + (total % NANO) * 1e-9
+
+
+def lockstep(mu: float, samples: int = 3000, *, noise: float = 0.0, noise_current: float = 0.0,
+             seed: int = 0, law: str = "feedback_linearization", amplitude: float = 2.0,
+             mu_model: Callable[[int, Loop], float] = lambda k, loop: 1.0,
+             dt: float = PAPER_DT) -> Loop:
+    """`mu_model(k, loop)`: the controller's model when it answers sample k, given the
+    samples 0 .. k so far."""
+    stepper = VdpStepper(mu, 1.0, 0.0)
+    rng = np.random.default_rng(seed)
+    loop = Loop(*(np.zeros(samples) for _ in range(5)))
+    command = 0.0
+    for k in range(samples):
+        if k > 0:
+            stepper.advance_to(k * dt, command)
+        x, x_dot = stepper.state
+        measured_x = x * (1.0 + noise * rng.standard_normal()) if noise else x
+        measured_v = x_dot * (1.0 + noise_current * rng.standard_normal()) \
+            if noise_current else x_dot
+        t = stamp_seconds(k * dt)
+        loop.t[k], loop.x[k], loop.x_dot[k], loop.x_true[k] = t, measured_x, measured_v, x
+        loop.effort[k] = command
+        command, _ = control(law, desired_reference(t, amplitude), measured_x, measured_v,
+                             Gains(mu_model=mu_model(k, loop)))
+    return loop
