@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.identification import Estimate
-from pidoc_ros.ros.controller_node import Hold, ModelWaits
+from pidoc_ros.online.model_waits import Hold, ModelWaits
 from pidoc_ros.ros.graph import (
     COMMAND_QOS,
     CONTROLLER_TASK,

@@ -52,6 +52,12 @@ class Row:
     drift: float | None = None     # the plant's mu from the episode's second half on
     table: str = "control"                               # control, adaptive, identification
 
+    @property
+    def seeded(self) -> bool:
+        """Its figures depend on the network's seed: it runs once per seed. A controller fed
+        by least squares does not: the loop is the same whatever the network beside it."""
+        return self.pidoc is not None and self.controller.get("mu_source") != "least_squares"
+
 
 FOLLOW_PIDOC = {"reference": "trajectory"}
 PLANT_MU = 1.5                       # the mismatch, drift and identification rows' plant
@@ -118,8 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="controlled episodes of the rows that follow PIDOC's trajectory "
                         "(default: each row's own: 3, the decoupled loss 8)")
     parser.add_argument("--seeds", type=int, default=5,
-                        help="runs of each row with a network, seeds 0 .. N-1; the tables "
-                        "give the median and the min-max (default: 5)")
+                        help="runs of each row whose figures depend on the network, seeds "
+                        "0 .. N-1; the tables give the median and the min-max (default: 5)")
     parser.add_argument("--jobs", type=int, default=2,
                         help="runs side by side, each in its own domain (default: 2)")
     parser.add_argument("--samples", type=int, default=3000,
@@ -292,7 +298,7 @@ def main(argv=None) -> int:
     base_domain = args.domain_id if args.domain_id is not None else chosen_domain(101)
     stopping = stop_on_signals()
     runs = [(row, seed) for row in rows
-            for seed in (range(args.seeds) if row.pidoc is not None else (0,))]
+            for seed in (range(args.seeds) if row.seeded else (0,))]
     print(f"pidoc-compare: {len(rows)} rows in {len(runs)} runs ({args.seeds} seeds of each "
           f"row with a network), {args.jobs} at a time from ROS domain {base_domain}; "
           f"results in {args.output_dir}", flush=True)

@@ -26,7 +26,7 @@ import math
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -42,6 +42,7 @@ from pidoc_ros.core.control import (
     desired_reference,
     model_problem,
 )
+from pidoc_ros.online.model_waits import Hold, ModelWaits
 
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
@@ -57,78 +58,6 @@ LATENCY_WINDOW = 2000                # the latest latencies kept for the percent
 REFUSED_LOG_PERIOD_S = 5.0           # at most one warning of a refused model per period
 NO_WINDOW = -1                       # model_window: the parameter in use, or no frame_id
 MODEL_CHECK_S = 0.01                 # how often a held answer checks model_wait_timeout
-
-
-@dataclass(frozen=True)
-class Hold:
-    """The hold on the answer to the sample at `t` began (held_s None), or ended after held_s
-    seconds, `by` "model" (a new estimate), "timeout" or "off" (waiting was switched off)."""
-    t: float
-    held_s: float | None = None
-    by: str = ""
-
-
-class ModelWaits:
-    """The samples whose answers wait for a model, in order: a held one until the count of
-    accepted estimates has risen past what it was when the sample came, or `timeout` has
-    passed since its hold began; those after it behind it, at most `limit` in all (past it
-    the oldest behind the held one is dropped). Pure: the node says what came and when,
-    answers what this hands back and logs the holds."""
-
-    def __init__(self, limit: int = HELD_LIMIT):
-        self._queue: deque[tuple[object, float, int | None]] = deque()
-        self._limit = limit
-        self._began: float | None = None            # when the head's hold began; None: none
-        self.waits = self.timed_out = self.dropped = 0
-        self._held_s = 0.0                           # of the holds that ended
-
-    def __len__(self) -> int:
-        return len(self._queue)
-
-    @property
-    def waiting(self) -> bool:
-        return self._began is not None
-
-    def held_s(self, now: float) -> float:
-        """Wall seconds held in all, the hold going on included."""
-        return self._held_s + (now - self._began if self._began is not None else 0.0)
-
-    def add(self, item, t: float, updates: int | None = None) -> None:
-        """Queue `item`, the sample at `t`; to hold it, `updates`: the estimates accepted."""
-        if len(self._queue) == self._limit:
-            del self._queue[1]
-            self.dropped += 1
-        self._queue.append((item, t, updates))
-
-    def due(self, updates: int, now: float, timeout: float | None) -> tuple[list, list[Hold]]:
-        """The items to answer now, in order, and the holds that began or ended on the way;
-        `timeout` None: waiting is off (mu_source parameter, or wait_for_model 0)."""
-        items, holds = [], []
-        while self._queue:
-            item, t, came_with = self._queue[0]
-            if came_with is not None:
-                by = self._ended_by(updates > came_with, now, timeout)
-                if not by:
-                    if not self.waiting:
-                        self._began, self.waits = now, self.waits + 1
-                        holds.append(Hold(t))
-                    break
-                if self.waiting:
-                    held, self._began = now - self._began, None
-                    self._held_s += held
-                    self.timed_out += by == "timeout"
-                    holds.append(Hold(t, held, by))
-            self._queue.popleft()
-            items.append(item)
-        return items, holds
-
-    def _ended_by(self, new_model: bool, now: float, timeout: float | None) -> str:
-        """Why the hold on the head ends now; "" while it stays."""
-        if new_model:
-            return "model"
-        if timeout is None:
-            return "off"
-        return "timeout" if self.waiting and now - self._began >= timeout else ""
 
 
 class VdpController(Node):
@@ -149,7 +78,7 @@ class VdpController(Node):
         self._samples_dropped = self._trajectories_rejected = self._trajectories = 0
         self._held: deque[JointState] = deque()
         self._samples_taken = 0                          # answered, or waiting to be
-        self._waits = ModelWaits()
+        self._waits = ModelWaits(HELD_LIMIT)
         self._commands_held = self._commands_dropped = 0
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._status_name = graph.status_name(self.get_fully_qualified_name(),

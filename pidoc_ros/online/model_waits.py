@@ -1,0 +1,81 @@
+"""The answers a controller holds back until the plant's model has come (`wait_for_model`).
+
+Pure: the controller node says what came and when, answers what this hands back, and logs
+the holds it reports.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Hold:
+    """The hold on the answer to the sample at `t` began (held_s None), or ended after held_s
+    seconds, `by` "model" (a new estimate), "timeout" or "off" (waiting was switched off)."""
+    t: float
+    held_s: float | None = None
+    by: str = ""
+
+
+class ModelWaits:
+    """The samples whose answers wait for a model, in order: a held one until the count of
+    accepted estimates has risen past what it was when the sample came, or `timeout` has
+    passed since its hold began; those after it behind it, at most `limit` in all (past it
+    the oldest behind the held one is dropped). Pure: the node says what came and when,
+    answers what this hands back and logs the holds."""
+
+    def __init__(self, limit: int):
+        self._queue: deque[tuple[object, float, int | None]] = deque()
+        self._limit = limit
+        self._began: float | None = None            # when the head's hold began; None: none
+        self.waits = self.timed_out = self.dropped = 0
+        self._held_s = 0.0                           # of the holds that ended
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+    @property
+    def waiting(self) -> bool:
+        return self._began is not None
+
+    def held_s(self, now: float) -> float:
+        """Wall seconds held in all, the hold going on included."""
+        return self._held_s + (now - self._began if self._began is not None else 0.0)
+
+    def add(self, item, t: float, updates: int | None = None) -> None:
+        """Queue `item`, the sample at `t`; to hold it, `updates`: the estimates accepted."""
+        if len(self._queue) == self._limit:
+            del self._queue[1]
+            self.dropped += 1
+        self._queue.append((item, t, updates))
+
+    def due(self, updates: int, now: float, timeout: float | None) -> tuple[list, list[Hold]]:
+        """The items to answer now, in order, and the holds that began or ended on the way;
+        `timeout` None: waiting is off (mu_source parameter, or wait_for_model 0)."""
+        items, holds = [], []
+        while self._queue:
+            item, t, came_with = self._queue[0]
+            if came_with is not None:
+                by = self._ended_by(updates > came_with, now, timeout)
+                if not by:
+                    if not self.waiting:
+                        self._began, self.waits = now, self.waits + 1
+                        holds.append(Hold(t))
+                    break
+                if self.waiting:
+                    held, self._began = now - self._began, None
+                    self._held_s += held
+                    self.timed_out += by == "timeout"
+                    holds.append(Hold(t, held, by))
+            self._queue.popleft()
+            items.append(item)
+        return items, holds
+
+    def _ended_by(self, new_model: bool, now: float, timeout: float | None) -> str:
+        """Why the hold on the head ends now; "" while it stays."""
+        if new_model:
+            return "model"
+        if timeout is None:
+            return "off"
+        return "timeout" if self.waiting and now - self._began >= timeout else ""
