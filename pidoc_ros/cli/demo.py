@@ -11,8 +11,6 @@ Each child also gets SIGTERM from the kernel should the demo itself die. With
 from __future__ import annotations
 
 import argparse
-import os
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -28,6 +26,7 @@ from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import (
     BAG,
     Child,
+    chosen_domain,
     graph_environment,
     node_child,
     print_recording,
@@ -35,6 +34,7 @@ from .processes import (
     start,
     status_values,
     stop_all,
+    stop_on_signals,
 )
 from .progress import TrainingProgress
 from .text import cell
@@ -100,7 +100,8 @@ def add_run_flags(run, timeout: float, output_dir: str, written: str) -> None:
     run.add_argument("--output-dir", type=Path, default=Path(output_dir),
                      help=f"{written} (default: {output_dir})")
     run.add_argument("--domain-id", type=int, default=None,
-                     help="ROS_DOMAIN_ID for the graph (default: one picked from the pid)")
+                     help="ROS_DOMAIN_ID for the graph (default: ROS_DOMAIN_ID if set, else "
+                     "one picked from the pid)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -344,11 +345,8 @@ def begin(parser: argparse.ArgumentParser, args: argparse.Namespace,
     check_setting_flags(parser, args, flags)
     out = args.output_dir
     out.mkdir(parents=True, exist_ok=True)
-    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
-    stopping: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda number, _frame: stopping.append(number))
-    return out, domain, stopping
+    domain = args.domain_id if args.domain_id is not None else chosen_domain(1)
+    return out, domain, stop_on_signals()
 
 
 def main(argv=None) -> int:
