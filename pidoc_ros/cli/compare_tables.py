@@ -18,6 +18,10 @@ DRAWN = ("uncontrolled", "pd", "feedback_linearization", "pidoc_paper", "pidoc_d
          "mismatch")
 
 
+def _finite(value) -> bool:
+    return value is not None and math.isfinite(value)
+
+
 def _values(figures: list[dict], key: str) -> np.ndarray:
     return np.array([math.nan if f.get(key) is None else f[key] for f in figures], dtype=float)
 
@@ -97,7 +101,8 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
     for runs, first, figures in _entries(results, names, "windows", lines, 8):
         window = first["window"]
         mu = "" if isinstance(window, str) else f"{first['plant_mu']:g}"
-        drifts = sorted({run["drift_applied_at_s"] for run in runs if run["drift_applied_at_s"]})
+        drifts = sorted({run["drift_applied_at_s"] for run in runs
+                         if _finite(run.get("drift_applied_at_s"))})
         taken = f" (mu set after t = {', '.join(f'{t:.3f}' for t in drifts)} s)" if drifts \
             else ""
         lines.append(
