@@ -33,14 +33,16 @@ def stamp_seconds(seconds: float) -> float:
 def lockstep(mu: float, samples: int = 3000, *, noise: float = 0.0, noise_current: float = 0.0,
              seed: int = 0, law: str = "feedback_linearization", amplitude: float = 2.0,
              mu_model: Callable[[int, Loop], float] = lambda k, loop: 1.0,
-             dt: float = PAPER_DT) -> Loop:
+             drift: tuple[int, float] | None = None, dt: float = PAPER_DT) -> Loop:
     """`mu_model(k, loop)`: the controller's model when it answers sample k, given the
-    samples 0 .. k so far."""
+    samples 0 .. k so far; `drift` (k, mu): the plant's mu from the step to sample k on."""
     stepper = VdpStepper(mu, 1.0, 0.0)
     rng = np.random.default_rng(seed)
     loop = Loop(*(np.zeros(samples) for _ in range(5)))
     command = 0.0
     for k in range(samples):
+        if drift is not None and k == drift[0]:
+            stepper.mu = drift[1]
         if k > 0:
             stepper.advance_to(k * dt, command)
         x, x_dot = stepper.state

@@ -56,25 +56,41 @@ def test_least_squares_identification_rows(identify_from, noise, median, low, hi
         [median, low, high], rel=0.01)
 
 
-def test_the_mismatch_row_with_least_squares_adapts_window_by_window():
+def adapting_to_least_squares(window: int, estimates: list[float]):
     """mu_source = least_squares: each window's estimate answers from the window's last
     sample on (the controller holds that answer until the model comes)."""
-    window = 1000
-    estimates = []
-
     def mu_model(k, loop):
         if (k + 1) % window == 0:
             span = slice(k + 1 - window, k + 1)
             estimates.append(least_squares_mu(loop.t[span], loop.x[span], loop.x_dot[span],
                                               loop.effort[span]).mu)
         return estimates[-1] if estimates else 1.0
+    return mu_model
 
-    loop = lockstep(1.5, mu_model=mu_model)
+
+def by_window(loop, window: int) -> list[float]:
+    return [percent_of_lam(loop, span=slice(k * window, (k + 1) * window))
+            for k in range(loop.t.size // window)]
+
+
+def test_the_mismatch_row_with_least_squares_adapts_window_by_window():
+    estimates = []
+    loop = lockstep(1.5, mu_model=adapting_to_least_squares(1000, estimates))
     assert estimates == pytest.approx([1.49973, 1.49982, 1.49982], abs=5e-6)
-    by_window = [percent_of_lam(loop, span=slice(k * window, (k + 1) * window))
-                 for k in range(3)]
-    assert by_window == pytest.approx([1.061, 0.1438, 0.04607], rel=0.01)
-    assert percent_of_lam(loop, span=slice(window, None)) == pytest.approx(0.1068, rel=0.01)
+    assert by_window(loop, 1000) == pytest.approx([1.061, 0.1438, 0.04607], rel=0.01)
+    assert percent_of_lam(loop, span=slice(1000, None)) == pytest.approx(0.1068, rel=0.01)
+
+
+def test_the_drift_row_with_least_squares_recovers_two_windows_after_the_step():
+    """mu 1 -> 1.5 from the step after t = 30 s, the sample the loop is held at."""
+    estimates = []
+    loop = lockstep(1.0, 6000, mu_model=adapting_to_least_squares(1000, estimates),
+                    drift=(3000, 1.5))
+    assert estimates == pytest.approx([0.99982, 0.99988, 0.99988, 1.4998, 1.4998, 1.4998],
+                                      abs=5e-5)
+    assert by_window(loop, 1000)[1:] == pytest.approx([0.032, 0.031, 1.00, 0.216, 0.0471],
+                                                      rel=0.01)
+    assert percent_of_lam(loop, span=slice(1000, None)) == pytest.approx(0.459, rel=0.01)
 
 
 def test_the_in_process_loop_is_the_graphs(tmp_path):
