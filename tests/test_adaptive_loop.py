@@ -49,8 +49,10 @@ def test_the_adaptive_demo_takes_each_windows_estimate(tmp_path):
 
 def test_a_drift_row_identifies_the_new_plant_after_the_step(tmp_path):
     samples = 900                    # the drift row runs twice as many: 6 windows of 300
+    # the controller takes least squares' estimate: the network beside it may stay rough
     _run(["pidoc_ros.cli.compare", "--rows", "drift_least_squares", "--seeds", "1",
-          "--samples", str(samples), "--jobs", "1", "--output-dir", str(tmp_path)])
+          "--samples", str(samples), "--identify-max-iter", "30", "--jobs", "1",
+          "--output-dir", str(tmp_path)])
     (run,) = from_json((tmp_path / "comparison.json").read_text())["rows"][
         "drift_least_squares"]
     assert run["outcome"] == "done", run

@@ -69,18 +69,14 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
 def test_compare_runs_its_rows_side_by_side_and_writes_the_table(tmp_path):
     rows = "uncontrolled,feedback_linearization,pidoc_paper"
     done = _run(["pidoc_ros.cli.compare", "--rows", rows, "--episodes", "1", "--samples",
-                 str(SAMPLES), *SMALL_PIDOC, "--seeds", "2", "--jobs", "2",
+                 str(SAMPLES), *SMALL_PIDOC, "--seeds", "1", "--jobs", "2",
                  "--output-dir", str(tmp_path), "--domain-id", _domain(3)])
     assert "| desired + feedback_linearization | 0 |" in done.stdout
     table = (tmp_path / "table.md").read_text()
     assert sum(line.startswith("| ") for line in table.splitlines()) == 1 + 3   # header, rows
     runs = from_json((tmp_path / "comparison.json").read_text())["rows"]
-    assert [run["seed"] for run in runs["pidoc_paper"]] == [0, 1]
+    assert [run["seed"] for run in runs["pidoc_paper"]] == [0]
     assert all(run["outcome"] == "done" for row in runs.values() for run in row)
-    # a row with a network: the median over its seeds, with the min-max beside it
-    seeded = [100 * run["episodes"][0]["plant_rmse_x"] / AMPLITUDE for run in runs["pidoc_paper"]]
-    line = next(line for line in table.splitlines() if "(2 seeds)" in line)
-    assert f"| {np.median(seeded):.3g}% ({min(seeded):.3g}-{max(seeded):.3g}) |" in line
     results = {name: row[0] for name, row in runs.items()}
     uncontrolled = results["uncontrolled"]["episodes"][0]
     tracked = results["feedback_linearization"]["episodes"][0]

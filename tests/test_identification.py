@@ -87,10 +87,12 @@ def test_mu_gradient_is_the_residual_closed_form(network_path):
     assert grad[-1] == pytest.approx(expected, rel=1e-10)
 
 
+SMALL_FIT = PidocConfig(layers=2, neurons=16, dtype="float64", max_iter=600, threads=1)
+
+
 def test_the_network_identifies_mu_offline_on_clean_forced_data():
-    t, x, v, effort = forced_window()
-    cfg = PidocConfig(layers=3, neurons=20, dtype="float64", max_iter=1500, threads=1)
-    problem = IdentifyProblem(cfg, t, x, v, effort, mu_initial=1.0)
+    t, x, v, effort = forced_window(n=500)
+    problem = IdentifyProblem(SMALL_FIT, t, x, v, effort, mu_initial=1.0)
     result = train(problem)
     estimate = problem.estimate(result.theta)
     assert abs(estimate.mu - MU) / MU <= 0.005, (estimate, result.stop_reason)
@@ -99,11 +101,11 @@ def test_the_network_identifies_mu_offline_on_clean_forced_data():
 
 def test_a_free_window_is_identified_too():
     """u = 0: the free plant's own oscillation excites (1 - x^2) x' enough."""
-    t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 1000))
-    cfg = PidocConfig(layers=3, neurons=20, dtype="float64", max_iter=1500, threads=1)
-    problem = IdentifyProblem(cfg, t, x, v, np.zeros_like(t), mu_initial=1.0)
+    t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 500))
+    problem = IdentifyProblem(SMALL_FIT, t, x, v, np.zeros_like(t), mu_initial=1.0)
     estimate = problem.estimate(train(problem).theta)
     assert abs(estimate.mu - MU) / MU <= 0.005, estimate
+    t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 1000))
     # the relaxation oscillation's sharp turns bias the filters' cubics: 0.6% at 51 samples
     least_squares = least_squares_mu(t, x, v, np.zeros_like(t))
     assert abs(least_squares.mu - MU) / MU <= 0.01, least_squares

@@ -62,7 +62,7 @@ class Row:
 FOLLOW_PIDOC = {"reference": "trajectory"}
 PLANT_MU = 1.5                       # the mismatch, drift and identification rows' plant
 ADAPT_WINDOWS = 3                    # identified windows per --samples in the learning rows
-IDENTIFY = {"objective": "identify", "layers": 3, "neurons": 30, "max_iter": 1500}
+IDENTIFY = {"objective": "identify", "layers": 3, "neurons": 30}     # max_iter: its own flag
 
 
 def _adaptive(name: str, label: str, source: str, **row) -> Row:
@@ -136,8 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--neurons", type=int, default=30, help="PIDOC's neurons per layer "
                         "(default: 30)")
     parser.add_argument("--max-iter", type=int, default=200_000,
-                        help="PIDOC's L-BFGS-B iteration cap per window (default: 200000; "
-                        f"identification: {IDENTIFY['max_iter']})")
+                        help="PIDOC's L-BFGS-B iteration cap per window (default: 200000)")
+    parser.add_argument("--identify-max-iter", type=int, default=1500,
+                        help="the identifying network's L-BFGS-B iteration cap per window "
+                        "(default: 1500)")
     parser.add_argument("--output-dir", type=Path, default=Path("out/compare"),
                         help="tables, figure, per-run results and node logs "
                         "(default: out/compare)")
@@ -154,7 +156,7 @@ def _check(parser, args) -> list[Row]:
     if unknown:
         parser.error(f"unknown row(s) {', '.join(unknown)}; the rows are {', '.join(ROWS)}")
     for name, low in (("episodes", 1), ("seeds", 1), ("jobs", 1), ("layers", 1),
-                      ("neurons", 1), ("max_iter", 1)):
+                      ("neurons", 1), ("max_iter", 1), ("identify_max_iter", 1)):
         value = getattr(args, name)
         if value is not None and value < low:
             parser.error(f"--{name.replace('_', '-')} must be >= {low} (got {value})")
@@ -178,8 +180,10 @@ def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
     if row.table == "identification":
         sim["seed"] = args.seed          # each seed a noise of its own, for both estimators
     if row.pidoc is not None:
+        identifying = row.pidoc.get("objective") == "identify"
         pidoc = {"amplitude": AMPLITUDE, "window": samples, "hop": samples,
-                 "layers": args.layers, "neurons": args.neurons, "max_iter": args.max_iter,
+                 "layers": args.layers, "neurons": args.neurons,
+                 "max_iter": args.identify_max_iter if identifying else args.max_iter,
                  "threads": 1, "seed": args.seed, **row.pidoc}
     if row.table == "adaptive" and pidoc is not None:
         window = args.samples // ADAPT_WINDOWS
@@ -278,6 +282,7 @@ def _row_child(row: Row, seed: int, args: argparse.Namespace, domain: int) -> Ch
                "--seed", str(seed), "--domain-id", str(domain),
                "--samples", str(args.samples), "--layers", str(args.layers),
                "--neurons", str(args.neurons), "--max-iter", str(args.max_iter),
+               "--identify-max-iter", str(args.identify_max_iter),
                "--output-dir", str(args.output_dir)]
     if args.episodes is not None:
         command += ["--episodes", str(args.episodes)]
