@@ -18,14 +18,12 @@ from pidoc_ros.core.control import model_problem
 from pidoc_ros.core.files import to_json, write_whole
 from pidoc_ros.ros import tables
 
-from .episodes import LoopSpec, run_loop, window_figures
+from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
 from .processes import BAG, Child, print_recording
 from .progress import TrainingProgress
 from .text import cell
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
-MODEL_WAIT_S = 300.0            # a held lock-step waits this long for a window's model
-ESTIMATE_KEYS = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
 HEADER = ("| window | t (s) | network's mu_hat | least squares' mu_hat | mu_model in force "
           "| plant RMSE vs Lam sin t / Lam | on the true state / Lam |")
 
@@ -51,7 +49,7 @@ def models_in_force(models: dict, windows: int, source: str, mu_model: float) ->
     limit = next(s.default for s in tables.CONTROLLER_PARAMETERS if s.name == "model_mu_limit")
     for index in range(windows):
         in_force.append(mu)
-        estimate = float(models.get(index, {}).get(ESTIMATE_KEYS[source], "nan"))
+        estimate = float(models.get(index, {}).get(tables.MODEL_ESTIMATES[source], "nan"))
         if model_problem(estimate, limit) is None:
             mu = estimate
     return in_force

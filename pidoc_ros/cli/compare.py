@@ -27,7 +27,7 @@ from pidoc_ros.core.identification import least_squares_mu
 from pidoc_ros.paper.sweep import SweepProgress
 
 from .compare_tables import tables_text, write_figure
-from .episodes import LoopSpec, run_loop, window_figures
+from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
 from .flags import OneLineParser
 from .processes import Child, chosen_domain, start, stop_on_signals
 
@@ -36,7 +36,6 @@ PAPER_DT = 30.0 / 2999.0
 AMPLITUDE = 2.0
 POLL_S = 0.2
 WIDE_SAVGOL_WINDOW = 101
-MODEL_WAIT_S = 300.0                 # a held lock-step waits this long for a window's model
 
 
 @dataclass(frozen=True)

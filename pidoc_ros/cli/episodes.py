@@ -27,6 +27,7 @@ from .progress import TrainingProgress
 NANO = 1_000_000_000
 EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
 SPIN_S = 0.1
+MODEL_WAIT_S = 300.0                 # a held lock-step waits this long for a window's model
 CHECK_S = 0.25                       # how often a wait looks at the children and the clock
 TRUE_FIGURES = ("plant_rmse_x", "plant_max_abs_error")      # also on the truth, as true_*
 

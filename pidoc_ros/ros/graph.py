@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from . import tables
+
 # topics and services
 CHARGE = "vdp/charge"                # sensor_msgs/JointState, one per simulated step
 TRUTH = "vdp/truth"                  # sensor_msgs/JointState: the same samples, noise-free, for
@@ -43,8 +45,9 @@ MODEL_TASK = "model"
 
 # pidoc/model: one DiagnosticStatus "<pidoc>: model" per identified window, stamped with the
 # window's first sample and its number in frame_id (as pidoc/control); each estimator's mu
-# under these keys, written exactly (repr), with its residual figures beside it
-MODEL_ESTIMATES = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
+# under its key (`tables.MODEL_ESTIMATES`), written exactly (repr), with its residual
+# figures beside it
+MODEL_ESTIMATES = tables.MODEL_ESTIMATES
 
 
 def status_name(node: str, task: str) -> str:

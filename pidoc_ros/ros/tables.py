@@ -12,6 +12,8 @@ from pidoc_ros.core.settings import Setting
 
 OBJECTIVES = ("pidoc", "identify")
 MU_SOURCES = ("parameter", "pinn", "least_squares")
+# each estimator's key in a pidoc/model message (`graph.MODEL`), by mu_source
+MODEL_ESTIMATES = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
 
 # the nodes' default names; `-r __node:=...` renames one
 SIM_NODE, PIDOC_NODE, MONITOR_NODE = "vdp_sim", "pidoc", "pidoc_monitor"
