@@ -15,15 +15,13 @@ import time
 from pathlib import Path
 
 from pidoc_ros.core.control import model_problem
-from pidoc_ros.core.files import to_json, write_whole
 from pidoc_ros.ros import tables
 
-from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
-from .processes import BAG, Child, print_recording
+from .episodes import MODEL_WAIT_S, LoopSpec, finish, run_loop, window_figures
+from .processes import Child
 from .progress import TrainingProgress
 from .text import cell
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 HEADER = ("| window | t (s) | network's mu_hat | least squares' mu_hat | mu_model in force "
           "| plant RMSE vs Lam sin t / Lam | on the true state / Lam |")
 
@@ -79,13 +77,4 @@ def run_adaptive(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: in
                   f"| {cell(100 * window['plant_rmse_x'] / args.amplitude, '.3g')}% "
                   f"| {cell(100 * window['true_plant_rmse_x'] / args.amplitude, '.3g')}% |")
     print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")
-    write_whole(out / "summary.json", lambda path: path.write_text(to_json({
-        "outcome": run.outcome, "exit_codes": codes, "windows": rows,
-        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in run.kids}})))
-    print(f"summary: {out / 'summary.json'}")
-    print_recording(out / BAG, spec.recorder)
-    if not run.ok:
-        print(run.failed_logs())
-    if stopping:
-        return EXIT_INTERRUPTED
-    return EXIT_OK if run.ok else EXIT_FAILED
+    return finish(run, spec, out, bool(stopping), {"windows": rows}, "summary.json in")

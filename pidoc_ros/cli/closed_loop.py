@@ -12,14 +12,10 @@ import argparse
 import time
 from pathlib import Path
 
-from pidoc_ros.core.files import to_json, write_whole
-
-from .episodes import Episode, LoopSpec, run_loop
-from .processes import BAG, print_recording
+from .episodes import Episode, LoopSpec, finish, run_loop
 from .progress import TrainingProgress
 from .text import cell
 
-EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 HEADER = ("| episode | reference | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
           "reference | effort RMS / max | iterations | loss | train (s) | trajectory rmse_x "
           "| commands missed |")
@@ -61,16 +57,8 @@ def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain:
                       [(f"episode {e.index}", e.t, e.x, e.x_dot, e.effort) for e in run.episodes],
                       args.amplitude, title="the plant, episode by episode (episode 0 free; "
                       "then following the trajectory PIDOC trained on the one before)")
-    write_whole(out / "summary.json", lambda path: path.write_text(to_json({
-        "outcome": run.outcome, "exit_codes": codes,
-        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in run.kids},
+    return finish(run, spec, out, bool(stopping), {
         "episodes": [{**e.figures(args.amplitude), "training": e.training,
-                      "trajectory": (e.monitor or {}).get("control")} for e in run.episodes]})))
-    print(f"figures and reports: {out} (closed_loop.png, window_NNNN.png, summary.json)")
-    print_recording(out / BAG, spec.recorder)
-    if not run.ok:
-        print(run.failed_logs())
-    if stopping:
-        return EXIT_INTERRUPTED
-    return EXIT_OK if run.ok else EXIT_FAILED
+                      "trajectory": (e.monitor or {}).get("control")} for e in run.episodes]},
+        "figures and reports (closed_loop.png, window_NNNN.png, summary.json)")
 

@@ -18,12 +18,23 @@ from pathlib import Path
 
 import numpy as np
 
+from pidoc_ros.core.files import to_json, write_whole
 from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.ros import tables
 
-from .processes import Child, graph_environment, node_child, start, status_values, stop_all
+from .processes import (
+    BAG,
+    Child,
+    graph_environment,
+    node_child,
+    print_recording,
+    start,
+    status_values,
+    stop_all,
+)
 from .progress import TrainingProgress
 
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 NANO = 1_000_000_000
 EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy 2-core machine
 SPIN_S = 0.1
@@ -145,6 +156,23 @@ def window_figures(episode, window: int, spec: LoopSpec, amplitude: float) -> li
                     plant_mu=plant_mu(episode.t[first]))
                for index, first in enumerate(range(0, episode.t.size, window))]
     return windows + [over(slice(window, None), window="1 on", plant_mu=math.nan)]
+
+
+def finish(run: LoopRun, spec: LoopSpec, out: Path, stopped: bool, figures: dict,
+           written: str) -> int:
+    """What a command that ran a loop does last: out/summary.json (how it ended, the exit
+    codes, the peak memory and `figures`), where things are (`written`), the recording, the
+    failed nodes' logs; the exit code."""
+    write_whole(out / "summary.json", lambda path: path.write_text(to_json({
+        "outcome": run.outcome, "exit_codes": {c.name: c.exit_code for c in run.kids},
+        "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in run.kids}, **figures})))
+    print(f"{written}: {out}")
+    print_recording(out / BAG, spec.recorder)
+    if not run.ok:
+        print(run.failed_logs())
+    if stopped:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if run.ok else EXIT_FAILED
 
 
 def run_loop(spec: LoopSpec, out: Path, domain: int,
