@@ -4,11 +4,11 @@ prints: the lock-step loop in one process (`lockstep`) is the graph's, sample fo
 graph's minute. Tolerances are 1% of the figure, relative."""
 import numpy as np
 import pytest
-from lockstep import lockstep
 
 from pidoc_ros.cli import compare
 from pidoc_ros.core.identification import least_squares_mu
 from pidoc_ros.core.metrics import plant_tracking
+from sim_node.lockstep import lockstep
 
 AMPLITUDE = 2.0
 

@@ -1,0 +1,86 @@
+"""The sweeps behind two defaults of the identification (docs/identification.md): the
+least-squares filter's window (`savgol_window`) and the network's residual weight
+(`residual_weight`), on the data of pidoc-compare's identification rows: one window of 3000
+samples of the plant mu = 1.5 under feedback linearisation (mu_model 1) following 2 sin t,
+in lock-step, reproduced in one process (`sim_node.lockstep`).
+
+    python scripts/identification_sweeps.py            # the filter windows (seconds)
+    python scripts/identification_sweeps.py --weights  # and the residual weights (minutes)
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.identification import CHANNELS, least_squares_mu
+from pidoc_ros.core.inverse import IdentifyProblem
+from pidoc_ros.core.plant import simulate
+from pidoc_ros.core.training import train
+from sim_node.lockstep import lockstep
+
+MU = 1.5
+NOISES = (0.0, 0.01, 0.05)
+FILTERS = (31, 51, 101, 151, 201)
+WEIGHTS = (0.01, 0.03, 0.1, 1.0, 10.0)
+
+
+def error(mu: float) -> str:
+    return f"{100 * abs(mu - MU) / MU:.3g}%"
+
+
+def spread(errors: list[float]) -> str:
+    median = f"{np.median(errors):.3g}%"
+    return median if len(errors) == 1 else f"{median} ({min(errors):.2g}-{max(errors):.2g})"
+
+
+def filter_sweep() -> None:
+    print("| measured | noise | " + " | ".join(f"{w} samples" for w in FILTERS) + " |")
+    print("|---" * (2 + len(FILTERS)) + "|")
+    for channels in CHANNELS:
+        for noise in NOISES:
+            errors = {w: [] for w in FILTERS}
+            for seed in range(5 if noise else 1):
+                loop = lockstep(MU, noise=noise, noise_current=noise, seed=seed)
+                for w in FILTERS:
+                    mu = least_squares_mu(loop.t, loop.x, loop.x_dot, loop.effort, channels, w).mu
+                    errors[w].append(100 * abs(mu - MU) / MU)
+            print(f"| {channels.replace('_', ' ')} | {100 * noise:g}% | "
+                  + " | ".join(spread(e) for e in errors.values()) + " |")
+    print("\nthe free circuit, 3000 clean samples over 30 s:\n")
+    t, x, v = simulate(MU, 1.0, 0.0)
+    for channels in CHANNELS:
+        print(f"| {channels.replace('_', ' ')} | " + " | ".join(
+            error(least_squares_mu(t, x, v, np.zeros_like(t), channels, w).mu)
+            for w in FILTERS[:4]) + " |")
+
+
+def weight_sweep() -> None:
+    cfg = PidocConfig(layers=3, neurons=30, max_iter=1500, threads=1)
+    print("\n| measured, noise | " + " | ".join(f"w = {w:g}" for w in WEIGHTS) + " |")
+    print("|---" * (1 + len(WEIGHTS)) + "|")
+    for noise in NOISES:
+        loop = lockstep(MU, noise=noise, noise_current=noise)
+        for channels in CHANNELS:
+            cells = []
+            for weight in WEIGHTS:
+                problem = IdentifyProblem(cfg, loop.t, loop.x, loop.x_dot, loop.effort,
+                                          identify_from=channels, residual_weight=weight)
+                cells.append(error(problem.estimate(train(problem).theta).mu))
+            print(f"| {channels.replace('_', ' ')}, {100 * noise:g}% | "
+                  + " | ".join(cells) + " |", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--weights", action="store_true",
+                        help="also the residual weights (30 trainings: minutes)")
+    args = parser.parse_args()
+    filter_sweep()
+    if args.weights:
+        weight_sweep()
+
+
+if __name__ == "__main__":
+    main()
