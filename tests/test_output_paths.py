@@ -3,6 +3,7 @@ code 2, and nothing is written. Not-writable is made with what root cannot write
 path under a regular file, /proc): root passes chmod."""
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +76,26 @@ def test_a_command_refuses_an_unwritable_output_before_its_work(tmp, module, fla
                                + reason.format(tmp=tmp))
     assert done.stdout == ""                                     # no progress, no summary
     assert tree(tmp) == ["a_dir", "file.txt"]
+
+
+@pytest.mark.parametrize("flags, kind", [([], "demo"), (["--closed-loop"], "closed_loop"),
+                                         (["--adaptive"], "adaptive")])
+def test_each_kind_of_demo_run_has_its_own_default_directory(flags, kind):
+    from pidoc_ros.cli.demo import build_parser, output_directory
+
+    parser = build_parser()
+    args = parser.parse_args(flags)
+    assert output_directory(parser, args.output_dir, kind) == Path("out") / kind
+
+
+def test_a_demo_run_refuses_a_directory_that_holds_another_kind_of_run(tmp):
+    (tmp / "a_dir" / "summary.json").write_text('{"run": "demo", "outcome": "done"}')
+    done = subprocess.run([sys.executable, "-m", "pidoc_ros.cli.demo", "--closed-loop",
+                           "--output-dir", str(tmp / "a_dir")],
+                          capture_output=True, text=True, timeout=120, cwd=tmp)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stderr.splitlines() == [
+        f"pidoc-demo: error: --output-dir {tmp}/a_dir holds the results of a demo run "
+        "(summary.json says so), which this closed_loop run would overwrite in part: give "
+        "another --output-dir, or remove that one (see --help)"]
+    assert tree(tmp) == ["a_dir", "a_dir/summary.json", "file.txt"]

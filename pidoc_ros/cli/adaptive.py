@@ -18,7 +18,7 @@ from pidoc_ros.core.control import model_problem
 from pidoc_ros.ros import tables
 
 from .episodes import MODEL_WAIT_S, LoopSpec, finish, run_loop, window_figures
-from .processes import Child
+from .processes import ADAPTIVE_RUN, SUMMARY, Child
 from .progress import TrainingProgress
 from .text import cell
 
@@ -77,4 +77,5 @@ def run_adaptive(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: in
                   f"| {cell(100 * window['plant_rmse_x'] / args.amplitude, '.3g')}% "
                   f"| {cell(100 * window['true_plant_rmse_x'] / args.amplitude, '.3g')}% |")
     print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")
-    return finish(run, spec, out, bool(stopping), {"windows": rows}, "summary.json in")
+    return finish(run, spec, out, bool(stopping), {"run": ADAPTIVE_RUN, "windows": rows},
+                  f"{SUMMARY} in")

@@ -3,7 +3,8 @@
 Episode 0 runs the free plant from I for one window and PIDOC trains on it; each later
 episode resets vdp_sim and vdp_controller follows the trajectory trained on the episode
 before, while PIDOC trains on the new one. Per episode it prints the plant against Lam sin t
-and against the reference it followed, the force, and the training figures; it writes
+and against the reference it followed, the force, and then, in columns of their own, the
+training on this episode's samples, whose trajectory the next episode follows; it writes
 closed_loop.png (phase portraits, x(t), u(t) per episode) and summary.json.
 """
 from __future__ import annotations
@@ -13,12 +14,13 @@ import time
 from pathlib import Path
 
 from .episodes import Episode, LoopSpec, finish, run_loop
+from .processes import CLOSED_LOOP_RUN
 from .progress import TrainingProgress
 from .text import cell
 
-HEADER = ("| episode | reference | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
-          "reference | effort RMS / max | iterations | loss | train (s) | trajectory rmse_x "
-          "| commands missed |")
+HEADER = ("| episode | the plant follows | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
+          "reference | effort RMS / max | commands missed | trained on this episode, for the "
+          "next: iterations | loss | train (s) | trajectory rmse_x |")
 
 
 def episode_row(episode: Episode, amplitude: float) -> str:
@@ -26,15 +28,16 @@ def episode_row(episode: Episode, amplitude: float) -> str:
     training = episode.training or {}
     control = (episode.monitor or {}).get("control", {})
     rmse = figures["plant_rmse_x"]
-    reference = "none (free plant)" if episode.index == 0 else \
-        f"trajectory of episode {episode.index - 1}"
+    reference = "nothing (free plant)" if episode.index == 0 else \
+        f"the trajectory trained on episode {episode.index - 1}"
     return (f"| {episode.index} | {reference} | {rmse:.4g} | {100 * rmse / amplitude:.3g}% "
             f"| {figures['plant_max_abs_error']:.3g} "
             f"| {cell(figures['plant_reference_rmse_x'], '.3g')} "
             f"| {figures['effort_rms']:.3g} / {figures['effort_max']:.3g} "
+            f"| {figures['commands_missed']} "
             f"| {cell(training.get('iterations'), '.0f')} | {cell(training.get('loss'), '.5g')} "
             f"| {cell(training.get('train_time_s'), '.2f')} "
-            f"| {cell(control.get('rmse_x'), '.4g')} | {figures['commands_missed']} |")
+            f"| {cell(control.get('rmse_x'), '.4g')} |")
 
 
 def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: int,
@@ -58,7 +61,7 @@ def run_closed_loop(spec: LoopSpec, args: argparse.Namespace, out: Path, domain:
                       args.amplitude, title="the plant, episode by episode (episode 0 free; "
                       "then following the trajectory PIDOC trained on the one before)")
     return finish(run, spec, out, bool(stopping), {
-        "episodes": [{**e.figures(args.amplitude), "training": e.training,
+        "run": CLOSED_LOOP_RUN, "episodes": [{**e.figures(args.amplitude), "training": e.training,
                       "trajectory": (e.monitor or {}).get("control")} for e in run.episodes]},
         "figures and reports (closed_loop.png, window_NNNN.png, summary.json)")
 

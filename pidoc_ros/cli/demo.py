@@ -11,6 +11,7 @@ Each child also gets SIGTERM from the kernel should the demo itself die. With
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Callable
@@ -24,7 +25,11 @@ from pidoc_ros.ros import tables
 from .episodes import LoopSpec
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import (
+    ADAPTIVE_RUN,
     BAG,
+    CLOSED_LOOP_RUN,
+    DEMO_RUN,
+    SUMMARY,
     Child,
     chosen_domain,
     graph_environment,
@@ -90,15 +95,15 @@ def closed_loop_spec(args: argparse.Namespace, out: Path, recorder: Child) -> Lo
                     monitor_dir=out, recorder=recorder)
 
 
-def add_run_flags(run, timeout: float, output_dir: str, written: str) -> None:
+def add_run_flags(run, timeout: float, written: str, output_dirs: str) -> None:
     """The flags of a command that runs the demo's graph and waits for its windows (`begin`
-    checks them)."""
+    checks them); `output_dirs` says the default, which is out/ and the run's kind."""
     run.add_argument("--windows", type=int, default=2, help="trained windows to wait for "
                      "(default: 2)")
     run.add_argument("--timeout", type=float, default=timeout,
                      help=f"give up after this many seconds (default: {timeout:g})")
-    run.add_argument("--output-dir", type=Path, default=Path(output_dir),
-                     help=f"{written} (default: {output_dir})")
+    run.add_argument("--output-dir", type=Path, default=None,
+                     help=f"{written}; one run's kind only (default: {output_dirs})")
     run.add_argument("--domain-id", type=int, default=None,
                      help="ROS_DOMAIN_ID for the graph (default: ROS_DOMAIN_ID if set, else "
                      "one picked from the pid)")
@@ -106,8 +111,9 @@ def add_run_flags(run, timeout: float, output_dir: str, written: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="pidoc-demo", description=__doc__.splitlines()[0])
-    add_run_flags(parser.add_argument_group("the demo"), 110.0, "out/demo",
-                  "figures, reports and node logs")
+    add_run_flags(parser.add_argument_group("the demo"), 110.0,
+                  "figures, reports, the recording and node logs",
+                  "out/demo; out/closed_loop with --closed-loop, out/adaptive with --adaptive")
     loop = parser.add_argument_group("the closed loop (README, 'The closed loop')")
     loop.add_argument("--closed-loop", action="store_true",
                       help="run episodes: episode 0 free, then each episode resets the sim and "
@@ -335,18 +341,39 @@ def _count(status: dict, key: str, node: str) -> str:
     return f"{value:.0f}" if value is not None else f"? ({node}'s last status did not arrive)"
 
 
-def begin(parser: argparse.ArgumentParser, args: argparse.Namespace,
-          flags: list) -> tuple[Path, int, list[int]]:
+def begin(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list,
+          kind: str) -> tuple[Path, int, list[int]]:
     """What a command that runs the demo's graph does first: check its flags, make the
-    output directory, pick the domain, and note SIGINT and SIGTERM rather than die of them
-    (the nodes are then stopped in order); (output directory, domain, signals noted)."""
+    output directory (`output_directory`), pick the domain, and note SIGINT and SIGTERM
+    rather than die of them (the nodes are then stopped in order); (output directory,
+    domain, signals noted)."""
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
     check_setting_flags(parser, args, flags)
-    out = args.output_dir
+    out = output_directory(parser, args.output_dir, kind)
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else chosen_domain(1)
     return out, domain, stop_on_signals()
+
+
+def output_directory(parser: argparse.ArgumentParser, given: Path | None, kind: str) -> Path:
+    """--output-dir, or out/KIND; refused if it holds another kind of run's results."""
+    out = given if given is not None else Path("out") / kind
+    if (earlier := _run_kind(out / SUMMARY)) not in (None, kind):
+        parser.error(f"--output-dir {out} holds the results of a {earlier} run "
+                     f"({SUMMARY} says so), which this {kind} run would overwrite in part: "
+                     "give another --output-dir, or remove that one")
+    return out
+
+
+def _run_kind(summary: Path) -> str | None:
+    """The kind of run whose results a directory holds (its summary's "run"), if any."""
+    try:
+        return json.loads(summary.read_text()).get("run", "unknown")
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, AttributeError):
+        return "unknown"
 
 
 def main(argv=None) -> int:
@@ -354,13 +381,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1 (got {args.episodes})")
-    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS)
+    kind = ADAPTIVE_RUN if args.adaptive else CLOSED_LOOP_RUN if args.closed_loop else DEMO_RUN
+    if args.closed_loop and args.adaptive:
+        parser.error("--closed-loop and --adaptive are two different runs: give one")
+    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS + CONTROLLER_FLAGS,
+                                  kind)
     try:
         recorder = recorder_child(out / BAG, out / "logs")
     except ValueError as error:
         parser.error(f"--output-dir {out}: {error}")
-    if args.closed_loop and args.adaptive:
-        parser.error("--closed-loop and --adaptive are two different runs: give one")
     if args.adaptive:
         from .adaptive import adaptive_spec, run_adaptive
 
@@ -391,7 +420,7 @@ def main(argv=None) -> int:
     print_summary(rows, seen, kids)
     codes = {c.name: c.exit_code for c in kids}
     print(f"exit codes: {codes}; {outcome} after {time.monotonic() - started:.1f} s")
-    write_summary(out / "summary.json", outcome, rows, seen, kids)
+    write_summary(out / SUMMARY, DEMO_RUN, outcome, rows, seen, kids)
     print(f"figures and reports: {out}")
     print_recording(out / BAG, recorder)
     if outcome != "done":
@@ -401,10 +430,10 @@ def main(argv=None) -> int:
     return EXIT_OK if outcome == "done" and all(c == 0 for c in codes.values()) else EXIT_FAILED
 
 
-def write_summary(path: Path, outcome: str, rows: list[dict], seen: Observed,
+def write_summary(path: Path, kind: str, outcome: str, rows: list[dict], seen: Observed,
                   kids: list[Child]) -> None:
     path.write_text(to_json({
-        "outcome": outcome, "windows": rows,
+        "run": kind, "outcome": outcome, "windows": rows,
         "exit_codes": {c.name: c.exit_code for c in kids},
         "peak_rss_mib": {c.name: c.peak_rss_kb / 1024 for c in kids},
         "samples_published": seen.sim.get("samples_published"),

@@ -42,7 +42,7 @@ from .demo import (
     write_summary,
 )
 from .flags import OneLineParser, add_setting_flags
-from .processes import Child, graph_environment, start, stop_all
+from .processes import HOSTS_RUN, SUMMARY, Child, graph_environment, start, stop_all
 from .progress import TrainingProgress
 from .text import cell
 
@@ -210,8 +210,8 @@ class Cut:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="pidoc-hosts", description=__doc__.splitlines()[0])
     run = parser.add_argument_group("the run")
-    add_run_flags(run, 120.0, "out/hosts",
-                  "figures, reports, summary.json, network.json and node logs")
+    add_run_flags(run, 120.0, "figures, reports, summary.json, network.json and node logs",
+                  "out/hosts")
     run.add_argument("--cut-s", type=float, default=5.0,
                      help="cut the simulator host's link for this long once pidoc has half "
                      "of the first window; 0 = no cut (default: 5)")
@@ -281,7 +281,7 @@ def main(argv=None) -> int:
         print("pidoc-hosts: cannot make network namespaces: no `ip` (iproute2)",
               file=sys.stderr)
         return EXIT_NO_NAMESPACES
-    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS)
+    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS, HOSTS_RUN)
     remove_stale()
     network = Network(str(os.getpid()))
     try:
@@ -330,7 +330,7 @@ def run(args: argparse.Namespace, out: Path, domain: int, network: Network,
     codes = {c.name: c.exit_code for c in kids}
     print(f"exit codes: {codes}; {outcome} after {time.monotonic() - started:.1f} s")
     found = problems(outcome, seen, kids, judged)
-    write_summary(out / "summary.json", outcome, rows, seen, kids)
+    write_summary(out / SUMMARY, HOSTS_RUN, outcome, rows, seen, kids)
     (out / "network.json").write_text(to_json({
         "hosts": {h.name: {"namespace": h.namespace, "address": h.address}
                   for h in network.hosts.values()},

@@ -26,6 +26,8 @@ MODULES = {"vdp_sim": "sim_node.node", "pidoc": "pidoc_ros.ros.pidoc_node",
            "vdp_controller": "pidoc_ros.ros.controller_node"}
 RECORDER = "pidoc_record"
 BAG = "bag"                         # a command's recording of its run, in its output directory
+SUMMARY = "summary.json"            # and how it went; its "run" names the kind of run:
+DEMO_RUN, CLOSED_LOOP_RUN, ADAPTIVE_RUN, HOSTS_RUN = "demo", "closed_loop", "adaptive", "hosts"
 
 
 @dataclass
