@@ -2,9 +2,11 @@
 
 The run's domain is ROS_DOMAIN_ID; tests that start a second graph beside it use the next
 ones (the demo + 1, the episodes + 2 to + 4, the hosts + 5 and + 6), all within the block.
-A block is claimed with a lock that lasts as long as this process, so that test runs side by
-side on one machine never share a domain. Set here, at import, before anything imports
-rclpy: child processes inherit it.
+An exported ROS_DOMAIN_ID is honoured as the first domain (so that `ros2 topic echo` on it
+sees the tests' graphs); otherwise a free block is picked. With pytest-xdist each worker has
+a block of its own, the next ones. A domain is claimed with a lock that lasts as long as this
+process, so that test runs side by side on one machine never share one. Set before anything
+imports rclpy (`pytest_configure`): child processes inherit it.
 """
 import atexit
 import fcntl
@@ -16,39 +18,83 @@ from pathlib import Path
 import pytest
 
 FIRST_DOMAIN, LAST_DOMAIN, BLOCK = 10, 99, 8
-BLOCKS = (LAST_DOMAIN - FIRST_DOMAIN + 1) // BLOCK
+LAST_ROS_DOMAIN = 232                     # the highest ROS_DOMAIN_ID Fast DDS takes on Linux
+EXPORTED = "PIDOC_TESTS_EXPORTED_DOMAIN"  # what the user exported, for pytest-xdist's workers
+_LOCKS = []
+DOMAINS = pytest.StashKey[str]()
 
 
-def _claim_domain_block():
-    """The first domain of a free block, and the open lock file that holds it."""
+def _claim(first: int) -> bool:
+    """Lock the block from `first` for this process; False if another test run holds any."""
     locks = Path(tempfile.gettempdir()) / "pidoc_ros_domains"
     locks.mkdir(exist_ok=True)
-    start = (os.getpid() + int(time.time())) % BLOCKS
-    for k in range(BLOCKS):
-        block = (start + k) % BLOCKS
-        lock = open(locks / f"block{block}.lock", "w")
+    held = []
+    for domain in range(first, first + BLOCK):
+        lock = open(locks / f"domain{domain}.lock", "w")
+        held.append(lock)
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            lock.close()
-            continue
-        return FIRST_DOMAIN + block * BLOCK, lock
-    raise RuntimeError(f"all {BLOCKS} blocks of ROS domains are taken by other test runs")
+            for taken in held:
+                taken.close()
+            return False
+    _LOCKS.extend(held)
+    return True
 
 
-_DOMAIN, _DOMAIN_LOCK = _claim_domain_block()
-atexit.register(_DOMAIN_LOCK.close)
-os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+def _claim_domain_block() -> tuple[int, str]:
+    """The first domain of this process's block, and how it was chosen."""
+    exported = os.environ.setdefault(EXPORTED, os.environ.get("ROS_DOMAIN_ID", ""))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
+    if exported:
+        first = int(exported) + worker * BLOCK
+        if not 0 <= first <= LAST_ROS_DOMAIN - BLOCK + 1:
+            raise pytest.UsageError(f"ROS_DOMAIN_ID={exported}: the tests need domains "
+                                    f"{first} to {first + BLOCK - 1}, beyond 0-"
+                                    f"{LAST_ROS_DOMAIN}")
+        if not _claim(first):
+            raise pytest.UsageError(f"ROS_DOMAIN_ID={exported}: domains {first} to "
+                                    f"{first + BLOCK - 1} are in use by another test run")
+        return first, f"from the exported ROS_DOMAIN_ID={exported}"
+    blocks = (LAST_DOMAIN - FIRST_DOMAIN + 1) // BLOCK
+    start = (os.getpid() + int(time.time())) % blocks
+    for k in range(blocks):
+        first = FIRST_DOMAIN + (start + k) % blocks * BLOCK
+        if _claim(first):
+            return first, "a free block (export ROS_DOMAIN_ID to choose it)"
+    raise RuntimeError(f"all {blocks} blocks of ROS domains are taken by other test runs")
+
+
+def pytest_configure(config):
+    """Before collection, which imports rclpy: xdist's controller runs no tests, its workers
+    claim their own blocks."""
+    if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
+        return
+    first, chosen = _claim_domain_block()
+    atexit.register(lambda: [lock.close() for lock in _LOCKS])
+    os.environ["ROS_DOMAIN_ID"] = str(first)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    config.stash[DOMAINS] = f"ROS domains {first} to {first + BLOCK - 1}: {chosen}"
+
+
+def pytest_report_header(config):
+    return config.stash.get(DOMAINS, "ROS domains: one block per xdist worker")
+
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 # the network's two paths, for the tests that run on both (torch imported only here)
 def fused_available():
+    """Skips the test where the kernel cannot be (no C compiler, or PIDOC_KERNELS=torch); a
+    kernel that does not build fails it, with the compiler's message."""
     from pidoc_ros.core import kernels
 
-    if kernels._library() is None:
+    if os.environ.get("PIDOC_KERNELS") == "torch":
+        pytest.skip("PIDOC_KERNELS=torch switches the network kernel off")
+    if kernels.compiler() is None:
         pytest.skip("no C compiler for the network kernel")
+    kernels._loaded_library()
 
 
 @pytest.fixture

@@ -12,13 +12,14 @@ from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
 from rosgraph import Listener, start_node, status_values, statuses, stop
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.cli.processes import STOP_GRACE_S, tie_to_parent
 from pidoc_ros.cli.record import TYPESTORE
 from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
-from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, FORCE_QOS, LATCHED_QOS
+from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, FORCE_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import nanoseconds, to_time, trajectory_msg
 
 DT, DURATION = 0.01, 15.0
@@ -184,6 +185,42 @@ def test_the_recorder_reports_every_message_received_as_written(recording):
     assert "every message received was written" in last_line
     assert f"/vdp/charge {SAMPLES}" in last_line
     assert "not recorded: /vdp/command (no publisher)" in last_line
+    assert "never received" not in last_line and "missed /vdp/charge" not in final
+
+
+def test_a_recorder_that_joins_late_says_how_many_samples_it_never_received(tmp_path):
+    """The simulator is already publishing when the recorder starts: the bag lacks the
+    first samples, and the recorder says so, counted from the stamps."""
+    bag = tmp_path / "bag"
+    listener = Listener("late_record_test")
+    listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+    listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
+    processes = {"vdp_sim": start_node("vdp_sim", dt=DT, real_time_factor=1.0,
+                                       wait_for_subscribers=1)}
+
+    def closed(messages):
+        return [s for s in statuses(messages, RECORDER_STATUS) if s["state"] == "closed"]
+    try:
+        listener.wait_for(lambda m: len(m["/vdp/charge"]) >= 50, WAIT_S, "the first samples")
+        processes["pidoc_record"] = recorder(str(bag), "/vdp/charge")
+        listener.wait_for(lambda m: any(int(s.get("/vdp/charge", 0)) >= 20 for s in
+                                        statuses(m, RECORDER_STATUS)), WAIT_S,
+                          "the recorder to write samples")
+        stop(processes.pop("vdp_sim"))
+        code, output = stop(processes.pop("pidoc_record"), timeout=sum(STOP_GRACE_S))
+        final = closed(listener.wait_for(closed, WAIT_S, "the recorder's last status"))[-1]
+    finally:
+        for process in processes.values():
+            stop(process)
+        listener.close()
+    messages, _ = read_back(bag)
+    first = nanoseconds(messages["/vdp/charge"][0][2].header.stamp) * 1e-9
+    missed = round(first / DT)
+    assert missed >= 50 and code == 0, output
+    assert final["missed /vdp/charge"] == str(missed)
+    assert (f"never received, by their stamps (the recorder joined late, or they were lost): "
+            f"/vdp/charge: about {missed} missed ({missed} before its first stamp "
+            f"(t = {first:.4g} s))") in output.strip().splitlines()[-1]
 
 
 def test_an_existing_out_dir_is_refused_in_one_line(tmp_path):

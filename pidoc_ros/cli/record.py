@@ -16,11 +16,14 @@ taken before the bag is closed, and the messages received and written are counte
 from __future__ import annotations
 
 import functools
+import struct
 import sys
 import time
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy._rclpy_pybind11 import UnknownROSArgsError
 from rclpy.node import Node
@@ -39,6 +42,7 @@ from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterEr
 from rosbags.typesys import Stores, get_typestore
 
 from pidoc_ros.core.files import why_unwritable
+from pidoc_ros.online.coverage import missed_stamps, missed_text
 from pidoc_ros.ros import graph
 from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
 from pidoc_ros.ros.flow import flush
@@ -64,6 +68,8 @@ NANO = 1_000_000_000
 # the definitions of the std, sensor, trajectory, diagnostic and rosgraph messages of Jazzy,
 # which the MCAP schemas carry; each is checked against the publishers' type hash
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+# the sample streams (vdp/charge, vdp/truth, vdp/command): their stamps tell what was missed
+STREAM_TYPE = "sensor_msgs/msg/JointState"
 
 
 @dataclass
@@ -74,6 +80,15 @@ class Recorded:
     received: int = 0
     written: int = 0
     subscription: object = None
+    stamps: array | None = None          # a stream's header stamps, ns, as received
+
+
+def header_stamp_ns(data: bytes) -> int:
+    """The stamp of a serialized message whose first field is a std_msgs/Header: CDR puts
+    its sec (int32) and nanosec (uint32) right after the 4-byte encapsulation header, whose
+    second byte says the byte order."""
+    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
+    return sec * NANO + nanosec
 
 
 def bag_qos(profile) -> Qos:
@@ -181,7 +196,8 @@ class BagRecorder(Node):
         qos.history = HistoryPolicy.KEEP_ALL
         record = Recorded(topic, self._writer.add_connection(
             topic, type_name, typestore=TYPESTORE,
-            offered_qos_profiles=[bag_qos(p.qos_profile) for p in publishers]))
+            offered_qos_profiles=[bag_qos(p.qos_profile) for p in publishers]),
+            stamps=array("q") if type_name == STREAM_TYPE else None)
         record.subscription = self.create_subscription(
             msg_type, topic, functools.partial(self._write, record), qos, raw=True)
         self._recorded[topic] = record
@@ -192,6 +208,8 @@ class BagRecorder(Node):
     def _write(self, record: Recorded, data: bytes) -> None:
         """The bytes as they came, stamped with the time received (as rosbag2 does)."""
         record.received += 1
+        if record.stamps is not None:
+            record.stamps.append(header_stamp_ns(data))
         try:
             self._writer.write(record.connection, self.get_clock().now().nanoseconds, data)
         except (OSError, WriterError) as error:
@@ -208,22 +226,38 @@ class BagRecorder(Node):
     def _written(self) -> dict[str, int]:
         return {r.topic: r.written for r in self._recorded.values()}
 
+    def _missed(self) -> dict[str, object]:
+        """Per stream, what its stamps say was never received (joined late, or lost)."""
+        found = {}
+        for record in self._recorded.values():
+            if record.stamps is None:
+                continue
+            missed = missed_stamps(np.frombuffer(record.stamps, np.int64))
+            if missed is not None and missed.total:
+                found[record.topic] = missed
+        return found
+
     def _status(self) -> None:
         """ERROR while messages went unwritten since the last status, WARN while a topic is
-        refused, OK otherwise."""
+        refused or a stream's stamps say messages were never received, OK otherwise."""
         unwritten = self._unwritten()
+        missed = self._missed()
         values = {"state": self._state, "bag": str(self._bag),
                   "messages_received": sum(r.received for r in self._recorded.values()),
                   "messages_written": sum(self._written().values()),
                   "messages_unwritten": unwritten, "last_write_failure": self._last_failure,
                   "topics_waiting": " ".join(self._waiting()),
                   **{f"refused {topic}": why for topic, why in self._refused.items()},
+                  **{f"missed {topic}": m.total for topic, m in missed.items()},
                   **self._written()}
         level, message = "OK", self._state
         if self._failures.since_last(unwritten)[0]:
             level, message = "ERROR", f"{self._state}; messages not written: {self._last_failure}"
         elif self._refused:
             level, message = "WARN", f"{self._state}; {len(self._refused)} topics refused"
+        elif missed:
+            level, message = "WARN", (f"{self._state}; never received: "
+                                      + "; ".join(missed_text(t, m) for t, m in missed.items()))
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))
@@ -266,11 +300,16 @@ class BagRecorder(Node):
         flush(self._diagnostics_pub)
         missing = [f"{t} ({why})" for t, why in self._refused.items()] + \
             [f"{t} (no publisher)" for t in self._waiting()]
+        missed = self._missed()
         line = (f"bag {self._bag} {self._state}: {counts_text(self._written())}; "
                 + (f"{unwritten} received messages NOT written ({self._last_failure})"
                    if unwritten else "every message received was written")
-                + (f"; not recorded: {', '.join(missing)}" if missing else ""))
-        (self.get_logger().error if unwritten or code else self.get_logger().info)(line)
+                + (f"; not recorded: {', '.join(missing)}" if missing else "")
+                + ("; never received, by their stamps (the recorder joined late, or they were "
+                   "lost): " + "; ".join(missed_text(t, m) for t, m in missed.items())
+                   if missed else ""))
+        log = self.get_logger()
+        (log.error if unwritten or code else log.warning if missed else log.info)(line)
         return EXIT_FAILED if unwritten else code
 
 
