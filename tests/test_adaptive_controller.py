@@ -21,7 +21,8 @@ from sensor_msgs.msg import JointState
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.identification import Estimate
-from pidoc_ros.online.model_waits import Hold, ModelWaits
+from pidoc_ros.online.model_waits import Hold, ModelWaits, WindowEnds
+from pidoc_ros.online.samples import Sample
 from pidoc_ros.ros.graph import (
     COMMAND_QOS,
     CONTROLLER_TASK,
@@ -326,6 +327,34 @@ def test_every_third_answer_waits_for_a_new_estimate_and_those_after_it_wait_beh
     assert re.search(released.format("0.03", f"by window {window}'s estimate"), output)
     assert re.search(released.format("0.06", f"by window {window + 2}'s estimate"), output)
     assert re.search(released.format("0.09", "as waiting for models is off"), output)
+
+
+def test_a_stray_is_answered_but_not_counted_so_the_hold_stays_on_the_windows_last_sample():
+    ctl = Controller("/stray_wait", mu_source="pinn", wait_for_model=3)
+    try:
+        ctl.assert_command_uses(1.0)
+        ctl.assert_command_uses(1.0)
+        ctl.next += 50                                  # a stray 50 spacings ahead ...
+        ctl.assert_command_uses(1.0)                    # ... is answered, not held
+        ctl.next -= 51
+        third = ctl.publish_sample()                    # pidoc's window ends here, as before
+        values = status_values(ctl.assert_held(1, third))
+        assert values["samples_out_of_sequence_stray_stamp"] == "1"
+        ctl.publish_model({"pinn": estimate(1.5), "least_squares": estimate(1.2)})
+        ctl.assert_command_uses(1.5, third)
+    finally:
+        ctl.stop()
+
+
+def test_window_ends_count_the_samples_pidoc_keeps():
+    ends = WindowEnds()
+    t = [DT * k for k in range(8)]
+    stream = [t[0], t[1], t[2] + 50 * DT, t[2], t[2], t[3], t[4], t[5]]   # a stray, a duplicate
+    assert [ends.ends_window(Sample(s, 0.0, 0.0, 0.0), 3) for s in stream] == [
+        False, False, False, True, False, False, False, True]
+    # a reset: the new time base is believed with its 5th sample, which counts them all
+    assert [ends.ends_window(Sample(k * DT, 0.0, 0.0, 0.0), 3) for k in range(6)] == [
+        False, False, False, False, True, True]
 
 
 def test_past_model_wait_timeout_the_held_answer_goes_with_the_model_in_use():

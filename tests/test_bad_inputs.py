@@ -33,6 +33,7 @@ from std_msgs.msg import Float64
 from test_node_command_line import one_line_refusal, run
 from trajectory_msgs.msg import JointTrajectory
 
+from pidoc_ros.online.samples import CONFIRM_SAMPLES
 from pidoc_ros.ros.graph import (
     COMMAND_QOS,
     DIAGNOSTICS_QOS,
@@ -233,8 +234,9 @@ SAMPLE_CASES = [
                 lambda stream: [sample(k * DT) for k in range(4)], {"stray_stamp": 4}),
     sample_case("thirteen_rogue_zero_stamps_interleaved", rogue_zeros, {"stray_stamp": 13},
                 taken=13),
-    sample_case("gap_of_three_samples", lambda stream: stream.real(2, skip=3), missing=3,
-                taken=2),
+    sample_case("gap_of_three_samples_confirmed_by_those_after_it",
+                lambda stream: stream.real(CONFIRM_SAMPLES - GOOD, skip=3), missing=3,
+                taken=CONFIRM_SAMPLES - GOOD),
     sample_case("no_velocity_only_the_controller_needs_it",
                 lambda stream: stream.real(velocity=[]), controller=1, taken=1),
 ]
@@ -260,6 +262,32 @@ class TestSamples:
         assert count(ctl, "samples_dropped") - count(ctl_before, "samples_dropped") == controller
         assert count(ctl, "samples_answered") - count(ctl_before, "samples_answered") \
             == len(msgs) + GOOD - controller
+
+    @pytest.mark.parametrize("slot", [WINDOW // 2, WINDOW - 1], ids=["mid_window", "last_slot"])
+    @pytest.mark.parametrize("ahead", [2, 10, 50, 99])
+    def test_a_stray_ahead_is_dropped_and_never_fills_or_ends_a_window(self, readers, ahead,
+                                                                       slot):
+        """x = 999 stamped `ahead` spacings on, when pidoc's buffer holds `slot` samples
+        (WINDOW - 1: it would end the window); the real stream goes on behind it. The
+        controller keeps no time base, and answers it."""
+        buffered = count(readers.latest()["pidoc"], "buffered")
+        pad = readers.stream.real((slot - buffered) % WINDOW)
+        stray = sample(readers.stream.last + ahead * DT, position=[999.0])
+        rest = readers.stream.real(max(0, WINDOW - slot - GOOD))
+        msgs = pad + [stray] + rest
+        before, after = readers.feed(msgs, taken=len(msgs) - 1)
+        for node in ("pidoc", "pidoc_monitor"):
+            assert dropped_by_reason(after[node], before[node]) == {"stray_stamp": 1}, node
+            assert {k: count(after[node], k) - count(before[node], k) for k in (
+                "samples_missing", "buffer_restarts")} == {"samples_missing": 0,
+                                                            "buffer_restarts": 0}, node
+            assert count(after[node], "samples_pending") == 0, node
+        assert count(after["pidoc"], "windows_filled") \
+            == count(before["pidoc"], "windows_filled") + (buffered + len(msgs) - 1 + GOOD) \
+            // WINDOW
+        ctl, ctl_before = after["vdp_controller"], before["vdp_controller"]
+        assert count(ctl, "samples_answered") - count(ctl_before, "samples_answered") \
+            == len(msgs) + GOOD
 
     def test_a_far_future_stamp_never_starts_a_window(self, readers):
         """The stray comes where the next window would start; the window starts with the

@@ -10,6 +10,7 @@ from pidoc_ros.online.samples import (
     Timeline,
     force_problem,
     read_command,
+    read_reference,
     read_sample,
 )
 
@@ -70,6 +71,18 @@ def test_commands_are_read_by_joint_and_bounded(names, efforts, expected):
     assert read_command(1, 0, names, efforts, joint="vdp", limit=BOUND) == expected
 
 
+@pytest.mark.parametrize("names, positions, expected", [
+    (["vdp"], [0.5], 0.5), (["vdp"], [], math.nan), (["x"], [0.5], "no_joint"),
+    (["vdp"], [0.5, 1.0], "malformed"), (["vdp"], [math.inf], "not_finite")])
+def test_a_commands_reference_is_read_by_joint_and_nan_when_none_was_in_force(
+        names, positions, expected):
+    reference = read_reference(1, 0, names, positions, joint="vdp")
+    if isinstance(expected, str):
+        assert reference == expected
+    else:
+        assert reference.t == 1.0 and reference.x == pytest.approx(expected, nan_ok=True)
+
+
 def test_forces_beyond_the_limit_or_not_finite_are_refused():
     assert force_problem(999.0, BOUND) is None
     assert force_problem(-1001.0, BOUND) == "out_of_range"
@@ -121,9 +134,11 @@ def test_a_reset_is_believed_once_enough_samples_agree_and_none_of_them_is_lost(
     assert timeline.restarts == 1 and not timeline.dropped
 
 
-def test_a_gap_is_counted_as_missing_samples():
+def test_a_gap_is_counted_as_missing_samples_once_the_samples_after_it_confirm_it():
     timeline = Timeline()
-    admit_all(timeline, [0.0, 0.1, 0.2, 0.6, 0.7])
+    after = [round(0.6 + 0.1 * k, 9) for k in range(CONFIRM_SAMPLES)]
+    out = admit_all(timeline, [0.0, 0.1, 0.2, *after])
+    assert [t for _, t in out] == [0.0, 0.1, 0.2, *after]
     assert timeline.missing == 3 and timeline.restarts == 0
 
 

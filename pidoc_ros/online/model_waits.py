@@ -8,6 +8,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from .samples import Sample, Timeline
+
 
 @dataclass(frozen=True)
 class Hold:
@@ -79,3 +81,22 @@ class ModelWaits:
         if timeout is None:
             return "off"
         return "timeout" if self.waiting and now - self._began >= timeout else ""
+
+
+class WindowEnds:
+    """Which samples end one of pidoc's windows, counted as pidoc counts them: the samples its
+    Timeline hands on since time last started over. A controller answers every sample, but a
+    stray or a duplicate stamp, which pidoc drops, must not shift the count, or the hold would
+    fall on a sample before the window's last, which pidoc waits for."""
+
+    def __init__(self):
+        self.timeline = Timeline()
+        self._counted = 0
+
+    def ends_window(self, sample: Sample, every: int) -> bool:
+        """Whether the count passes a multiple of `every` with `sample` (a jump's confirmed
+        samples come together, with the last of them)."""
+        restarted, taken = self.timeline.admit(sample)
+        before = 0 if restarted else self._counted
+        self._counted = before + len(taken)
+        return every > 0 and self._counted // every > before // every

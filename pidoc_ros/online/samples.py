@@ -13,9 +13,12 @@ from collections import Counter
 from dataclasses import dataclass
 
 NANO = 1_000_000_000
-CONFIRM_SAMPLES = 5      # samples that must agree on a new time base before it is believed
-JUMP_SPACINGS = 100      # a stamp this many sample spacings ahead is a jump, not a gap
-GAP_SPACINGS = 1.5       # a spacing this many times the usual one means samples are missing
+CONFIRM_SAMPLES = 5      # samples that must agree on a jump (a gap, a new time base) before it
+                         # is believed
+JUMP_SPACINGS = 100      # a jump ahead believed up to this many spacings is a gap; beyond, a
+                         # new time base
+GAP_SPACINGS = 1.5       # a spacing this many times the usual one means samples are missing,
+                         # and must be confirmed
 
 
 @dataclass(frozen=True)
@@ -73,30 +76,47 @@ def force_problem(u: float, limit: float) -> str | None:
     return "out_of_range" if abs(u) > limit else None
 
 
-def read_command(sec: int, nanosec: int, names, efforts, *, joint: str,
-                 limit: float) -> float | str:
-    """The joint's commanded force, or the reason it is refused."""
+def _stamped_entry(sec: int, nanosec: int, names, array, joint: str) -> float | str:
+    """The joint's entry of a stamped message's array (nan when it is empty), or why not."""
     problem = stamp_problem(sec, nanosec)
     if problem is not None:
         return problem
-    values = joint_values(names, (efforts,), joint)
-    if isinstance(values, str):
-        return values
+    values = joint_values(names, (array,), joint)
+    return values if isinstance(values, str) else values[0]
+
+
+def read_command(sec: int, nanosec: int, names, efforts, *, joint: str,
+                 limit: float) -> float | str:
+    """The joint's commanded force, or the reason it is refused."""
+    u = _stamped_entry(sec, nanosec, names, efforts, joint)
+    if isinstance(u, str):
+        return u
     if not len(efforts):
         return "malformed"
-    return force_problem(values[0], limit) or values[0]
+    return force_problem(u, limit) or u
+
+
+def read_reference(sec: int, nanosec: int, names, positions, *, joint: str) -> Sample | str:
+    """A vdp/command's stamp and the reference r it says the controller followed (nan when
+    none was in force: an empty position), or the reason it is dropped."""
+    r = _stamped_entry(sec, nanosec, names, positions, joint)
+    if isinstance(r, str):
+        return r
+    if len(positions) and not math.isfinite(r):
+        return "not_finite"
+    return Sample(sec + nanosec * 1e-9, r, math.nan, math.nan)
 
 
 class Timeline:
     """Follows the stamps of one stream and decides, sample by sample, what each one is.
 
-    A stamp just after the last one continues the time base (a longer spacing counts the
-    samples missing in between). A stamp that goes back, or jumps more than JUMP_SPACINGS
-    spacings ahead, is held: when CONFIRM_SAMPLES samples in a row follow it, time has
-    really started over (a reset, a new time base), and they are handed on as its first
-    samples; when the old time base goes on instead, the held samples were strays, and are
-    dropped and counted. So one stray message never restarts a buffer, and never becomes
-    the first sample of a window.
+    A stamp up to GAP_SPACINGS spacings after the last one continues the time base. Any other
+    stamp (one that goes back, or jumps ahead) is held: when CONFIRM_SAMPLES samples in a row
+    follow it, it is believed, and they are handed on; when the old time base goes on
+    instead, the held samples were strays, and are dropped and counted. A believed jump of up
+    to JUMP_SPACINGS spacings ahead is a gap (its missing samples are counted); any other is
+    a new time base (a reset): time has started over. So one stray message never restarts a
+    buffer, never fills one with made-up missing samples, and never ends or starts a window.
     """
 
     def __init__(self):
@@ -107,6 +127,12 @@ class Timeline:
         self._spacing: float | None = None
         self._held: list[Sample] = []
 
+    @property
+    def pending(self) -> int:
+        """Samples held until the samples after them confirm or refute their jump: neither
+        used nor dropped yet (at the end of a stream, never either)."""
+        return len(self._held)
+
     def admit(self, sample: Sample) -> tuple[bool, list[Sample]]:
         """(whether time started over before them, the samples to use now, in order)."""
         if self._last is None:
@@ -114,10 +140,10 @@ class Timeline:
         if sample.t == self._last or (self._held and sample.t == self._held[-1].t):
             self.dropped["duplicate_stamp"] += 1
             return False, []
-        if self._follows(self._last, sample.t):
+        if self._follows(self._last, sample.t, GAP_SPACINGS):
             self._drop_held()
             return self._continue([sample])
-        if self._held and self._follows(self._held[-1].t, sample.t):
+        if self._held and self._follows(self._held[-1].t, sample.t, JUMP_SPACINGS):
             self._held.append(sample)
         else:
             self._drop_held()
@@ -125,13 +151,16 @@ class Timeline:
         if len(self._held) < CONFIRM_SAMPLES:
             return False, []
         held, self._held = self._held, []
+        if self._follows(self._last, held[0].t, JUMP_SPACINGS):      # a gap in the stream
+            return self._continue(held)
         self.restarts += 1
         self._last = self._spacing = None
         return True, self._continue(held)[1]
 
-    def _follows(self, previous: float, t: float) -> bool:
+    def _follows(self, previous: float, t: float, spacings: float) -> bool:
+        """Whether t comes after `previous` within this many spacings."""
         return previous < t and (self._spacing is None
-                                 or t - previous <= JUMP_SPACINGS * self._spacing)
+                                 or t - previous <= spacings * self._spacing)
 
     def _continue(self, samples: list[Sample]) -> tuple[bool, list[Sample]]:
         """Take samples on the current time base, learning its spacing as they come."""

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import deque
+from collections import Counter, deque
 from dataclasses import replace
 
 import numpy as np
@@ -42,12 +42,13 @@ from pidoc_ros.core.control import (
     desired_reference,
     model_problem,
 )
-from pidoc_ros.online.model_waits import Hold, ModelWaits
+from pidoc_ros.online.model_waits import Hold, ModelWaits, WindowEnds
+from pidoc_ros.online.trajectories import placement_problem
 
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
-from .flow import flush, try_publish
-from .messages import model_estimate, sample_from, trajectory_arrays, window_number
+from .flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
+from .messages import model_estimate, sample_from, trajectory_from, window_number
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_OK, run_node, steady_timer
 
@@ -55,9 +56,17 @@ STATUS_PERIOD_S = 1.0
 HELD_CHECK_S = 0.005                 # how often held commands are retried
 HELD_LIMIT = 20000                   # commands held at most; past it the oldest is dropped
 LATENCY_WINDOW = 2000                # the latest latencies kept for the percentiles
-REFUSED_LOG_PERIOD_S = 5.0           # at most one warning of a refused model per period
+REFUSED_LOG_PERIOD_S = 5.0           # at most one warning of a refused model or trajectory
+                                     # per period
 NO_WINDOW = -1                       # model_window: the parameter in use, or no frame_id
 MODEL_CHECK_S = 0.01                 # how often a held answer checks model_wait_timeout
+# the counts whose rise since the last status is a WARN, and how its message names them
+RECENT_TROUBLE = {"samples_dropped": "samples dropped",
+                  "reference_missing": "samples without a reference",
+                  "trajectories_rejected": "trajectories refused",
+                  "model_rejected": "models refused",
+                  "model_waits_timed_out": "model waits timed out",
+                  "publish_failures": "commands given up (publish failed)"}
 
 
 class VdpController(Node):
@@ -75,11 +84,16 @@ class VdpController(Node):
         self._read_parameters()
         self._trajectory: TrajectoryReference | None = None
         self._answered = self._saturations = self._reference_missing = 0
-        self._samples_dropped = self._trajectories_rejected = self._trajectories = 0
+        self._samples_dropped = self._trajectories = 0
+        self._trajectories_rejected = Counter()
+        self._latest_sample = -math.inf              # the stamp of the latest sample taken
         self._held: deque[JointState] = deque()
         self._samples_taken = 0                          # answered, or waiting to be
+        self._window_ends = WindowEnds()
         self._waits = ModelWaits(HELD_LIMIT)
         self._commands_held = self._commands_dropped = 0
+        self._publish_failures = PublishFailures()
+        self._unacknowledged_at_stop: list[str] = []
         self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.CONTROLLER_TASK)
@@ -185,16 +199,23 @@ class VdpController(Node):
             self._answer_waiting()
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        try:
-            t, values = trajectory_arrays(msg)
-            self._trajectory = TrajectoryReference(t, *values)
-        except (ValueError, IndexError) as error:
-            self._trajectories_rejected += 1
-            self.get_logger().warning(f"ignoring a reference trajectory: {error}")
+        """Follow the trajectory from the next sample on; one refused leaves the one followed
+        in force."""
+        trajectory = trajectory_from(msg)
+        problem = trajectory if isinstance(trajectory, str) else \
+            placement_problem(trajectory, self._latest_sample)
+        if problem is not None:
+            self._trajectories_rejected[problem] += 1
+            self.get_logger().warning(
+                f"refusing a reference trajectory: {problem} "
+                f"({sum(self._trajectories_rejected.values())} refused in all); "
+                + ("following the last one" if self._trajectory else "no reference"),
+                throttle_duration_sec=REFUSED_LOG_PERIOD_S)
             return
+        self._trajectory = TrajectoryReference(trajectory.t, *trajectory.values)
         self._trajectories += 1
         self.get_logger().info(f"following trajectory {self._trajectories} over "
-                               f"t = {t[0]:.2f}-{t[-1]:.2f} s")
+                               f"t = {trajectory.start:.2f}-{trajectory.end:.2f} s")
         self._status()                    # an episode runner waits for this before a reset
 
     def _on_sample(self, msg: JointState) -> None:
@@ -204,7 +225,9 @@ class VdpController(Node):
             self._samples_dropped += 1
             return
         self._samples_taken += 1
-        hold = self._waits_for_model() and self._samples_taken % self._wait_for_model == 0
+        self._latest_sample = sample.t
+        ends_window = self._window_ends.ends_window(sample, self._wait_for_model)
+        hold = self._waits_for_model() and ends_window
         if not hold and not self._waits:
             self._answer(msg, sample, started)
             return
@@ -267,7 +290,7 @@ class VdpController(Node):
         than `wait_for_readers` are matched (one left and is coming back), or while a reader's
         full queue holds it back (`flow`): a command sent to nobody would be lost to them."""
         if not self._held and self._readers_matched() and \
-                try_publish(self._command_pub, command):
+                try_publish(self._command_pub, command, self._publish_failures):
             return
         if len(self._held) == HELD_LIMIT:
             self._held.popleft()
@@ -281,7 +304,8 @@ class VdpController(Node):
 
     def _send_held(self) -> None:
         if self._held and self._readers_matched():
-            while self._held and try_publish(self._command_pub, self._held[0]):
+            while self._held and try_publish(self._command_pub, self._held[0],
+                                             self._publish_failures):
                 self._held.popleft()
             if not self._held:
                 self._retry.cancel()
@@ -296,11 +320,18 @@ class VdpController(Node):
         estimate = self._estimate_in_use()
         values = {"law": self._law, "reference": self._reference,
                   "samples_answered": self._answered, "samples_dropped": self._samples_dropped,
+                  **{f"samples_out_of_sequence_{reason}": count for reason, count in
+                     sorted(self._window_ends.timeline.dropped.items())},
                   "saturations": self._saturations, "reference_missing": self._reference_missing,
                   "trajectories_received": self._trajectories,
-                  "trajectories_rejected": self._trajectories_rejected,
+                  "trajectories_rejected": sum(self._trajectories_rejected.values()),
+                  **{f"trajectories_rejected_{reason}": count
+                     for reason, count in sorted(self._trajectories_rejected.items())},
                   "commands_held": self._commands_held,
                   "commands_dropped": self._commands_dropped + self._waits.dropped,
+                  "publish_failures": self._publish_failures.count,
+                  "last_publish_failure": self._publish_failures.last,
+                  "unacknowledged_at_stop": " ".join(self._unacknowledged_at_stop),
                   "mu_source": self._mu_source, "mu_model": float(self._model_mu()),
                   "model_updates": self._model_updates, "model_rejected": self._model_rejected,
                   "model_window": NO_WINDOW if estimate is None else estimate[1],
@@ -312,27 +343,44 @@ class VdpController(Node):
                   else math.nan,
                   "latency_p99_ms": float(np.percentile(latencies, 99)) if latencies.size
                   else math.nan}
-        refused, timed_out = self._rejections.since_last(self._model_rejected,
-                                                         self._waits.timed_out)
-        level = "WARN" if (self._reference_missing or self._samples_dropped or refused
-                           or timed_out) else "OK"
-        message = f"{self._law}, {self._reference}, mu_model {self._model_mu():g}" + (
-            f", models refused: {refused}" if refused else "") + (
-            f", model waits timed out: {timed_out}" if timed_out else "")
+        level, message = self._level(values)
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))
 
+    def _level(self, values: dict) -> tuple[str, str]:
+        """WARN while no sample has come, and while samples were dropped or had no reference,
+        trajectories or models were refused, or a wait for a model timed out since the last
+        status (the keys count them since the start); OK otherwise."""
+        rises = self._rejections.since_last(*(values[key] for key in RECENT_TROUBLE))
+        troubles = [f"{what}: {rise}" for what, rise in zip(RECENT_TROUBLE.values(), rises)
+                    if rise]
+        if not self._samples_taken + self._samples_dropped:
+            troubles.insert(0, f"no sample has come on {self.resolve_topic_name(graph.CHARGE)}")
+        if self._unacknowledged_at_stop:
+            troubles.append("stopped before every command was acknowledged")
+        message = ", ".join([f"{self._law}, {self._reference}, mu_model {self._model_mu():g}",
+                             *troubles])
+        return ("WARN" if troubles else "OK"), message
+
     def close(self) -> int:
-        """The commands sent, and the last status, taken by their readers before it goes."""
+        """The commands sent, and the last status, taken by their readers before it goes;
+        what did not get through is in that status (commands_held counts the unsent too)
+        and the log."""
+        log = self.get_logger()
         if self._held:
-            self.get_logger().warning(f"stopping with {len(self._held)} commands unsent (no "
-                                      "reader matched, or a full one)")
+            log.warning(f"stopping with {len(self._held)} commands unsent (no reader matched, "
+                        "or a full one)")
         if self._waits:
-            self.get_logger().warning(f"stopping with {len(self._waits)} samples unanswered "
-                                      "(waiting for a model)")
+            log.warning(f"stopping with {len(self._waits)} samples unanswered (waiting for a "
+                        "model)")
+        self._unacknowledged_at_stop = flush(self._command_pub)
+        if self._unacknowledged_at_stop:
+            log.warning(f"stopping: readers of {self._command_pub.topic_name} had not "
+                        f"acknowledged every command within {FINAL_ACK_S:g} s, and lose what "
+                        "they had not")
         self._status()
-        flush(self._command_pub, self._diagnostics_pub)
+        flush_status(log, self._diagnostics_pub)
         return EXIT_OK
 
 

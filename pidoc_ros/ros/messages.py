@@ -6,7 +6,8 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from pidoc_ros.online.samples import Sample, read_command, read_sample
+from pidoc_ros.online.samples import Sample, read_command, read_reference, read_sample
+from pidoc_ros.online.trajectories import Trajectory, read_trajectory
 
 from .graph import JOINT, MODEL_ESTIMATES, WINDOW_FRAME_PREFIX
 
@@ -47,6 +48,12 @@ def command_from(msg, limit: float) -> float | str:
                         limit=limit)
 
 
+def reference_from(msg) -> Sample | str:
+    """A vdp/command JointState's stamp and the reference it followed, or why it is dropped."""
+    stamp = msg.header.stamp
+    return read_reference(stamp.sec, stamp.nanosec, msg.name, msg.position, joint=JOINT)
+
+
 def trajectory_msg(t: np.ndarray, trajectory: np.ndarray,
                    window: int | None = None) -> JointTrajectory:
     """One point per sample time; stamp = the first sample, time_from_start = t - t[0];
@@ -69,14 +76,14 @@ def window_number(msg: JointTrajectory) -> int | None:
     return int(number) if frame.startswith(WINDOW_FRAME_PREFIX) and number.isdigit() else None
 
 
-def trajectory_arrays(msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
-    """(t, (x, x', x'')) from a trajectory in the layout of `trajectory_msg`."""
-    start = seconds(msg.header.stamp)
-    t = start + np.array([seconds(p.time_from_start) for p in msg.points])
-    trajectory = np.array([[p.positions[0] for p in msg.points],
-                           [p.velocities[0] for p in msg.points],
-                           [p.accelerations[0] for p in msg.points]])
-    return t, trajectory
+def trajectory_from(msg: JointTrajectory) -> Trajectory | str:
+    """A trajectory in the layout of `trajectory_msg`, or the reason it is refused."""
+    points = msg.points
+    return read_trajectory((msg.header.stamp.sec, msg.header.stamp.nanosec),
+                           [(p.time_from_start.sec, p.time_from_start.nanosec) for p in points],
+                           msg.joint_names, [p.positions for p in points],
+                           [p.velocities for p in points], [p.accelerations for p in points],
+                           joint=JOINT)
 
 
 def model_msg(status_name: str, window: int, t: np.ndarray, identify_from: str,

@@ -30,12 +30,19 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.files import to_json, why_unwritable, write_whole
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
-from pidoc_ros.online.samples import Sample, Timeline, joint_values, stamp_problem
+from pidoc_ros.online.samples import Timeline
+from pidoc_ros.online.trajectories import (
+    Trajectory,
+    desired_amplitude,
+    desired_problem,
+    pair_problem,
+    placement_problem,
+)
 
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
-from .flow import flush
-from .messages import NANO, sample_from, seconds, trajectory_arrays, window_number
+from .flow import flush_status
+from .messages import NANO, reference_from, sample_from, seconds, trajectory_from, window_number
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
@@ -48,6 +55,7 @@ UNPAIRED_LIMIT = 10              # trajectories kept waiting for their other hal
                                  # the plant's samples; past it the oldest goes (or is reported)
 REPORTS_QUEUED_LIMIT = 20        # reports waiting for the writer thread; past it, not written
 STATUS_PERIOD_S = 1.0
+REFUSED_LOG_PERIOD_S = 5.0       # at most one warning of a refused trajectory per period
 
 
 def _ordered(values):
@@ -71,7 +79,8 @@ class PidocMonitor(Node):
         self._sample_bound = self.get_parameter("sample_bound").value
         self.add_post_set_parameters_callback(self._apply)
         self._plant, self._truth = _PlantSamples(), _PlantSamples()
-        self._trajectories = self._unpaired_dropped = 0
+        self._trajectories = self._unpaired_dropped = self._commands_received = 0
+        self._trajectories_rejected, self._commands_rejected = Counter(), Counter()
         self._drops = Rises()
         self._references: dict[int, float] = {}       # a controller's r, by its stamp in ns
         self._latest_command = -math.inf
@@ -116,12 +125,12 @@ class PidocMonitor(Node):
     def _on_command(self, msg: JointState) -> None:
         """A controller's answer to one sample: the reference it followed, when it had one.
         Commands follow the samples' time base, so a stray stamp does not end an episode."""
-        stamp = msg.header.stamp
-        values = joint_values(msg.name, (msg.position,), graph.JOINT)
-        if stamp_problem(stamp.sec, stamp.nanosec) or isinstance(values, str):
+        self._commands_received += 1
+        command = reference_from(msg)
+        if isinstance(command, str):
+            self._commands_rejected[command] += 1
             return
-        restarted, commands = self._command_timeline.admit(
-            Sample(seconds(stamp), values[0], math.nan, math.nan))
+        restarted, commands = self._command_timeline.admit(command)
         if restarted:                                     # a new episode
             self._references.clear()
         for command in commands:
@@ -140,33 +149,47 @@ class PidocMonitor(Node):
         self._take("control", msg)
 
     def _take(self, kind: str, msg: JointTrajectory) -> None:
-        try:
-            t, values = trajectory_arrays(msg)
-        except (IndexError, ValueError) as error:
-            self.get_logger().warning(f"ignoring a {kind} trajectory: {error or 'malformed'}")
-            return
-        if not len(t):
-            self.get_logger().warning(f"ignoring an empty {kind} trajectory")
+        trajectory = trajectory_from(msg)
+        problem = trajectory if isinstance(trajectory, str) else \
+            self._trajectory_problem(kind, trajectory)
+        if problem is not None:
+            self._refuse(problem, f"a {kind} trajectory")
             return
         self._trajectories += 1
         waiting = self._unpaired[kind]
-        waiting.append(((seconds(msg.header.stamp), window_number(msg)), t, values))
+        waiting.append(((seconds(msg.header.stamp), window_number(msg)), trajectory))
         if len(waiting) > UNPAIRED_LIMIT:      # its other half was lost: bounded, and counted
             waiting.pop(0)
             self._unpaired_dropped += 1
         self._pair()
 
+    def _trajectory_problem(self, kind: str, trajectory: Trajectory) -> str | None:
+        """Why a well-formed trajectory cannot be measured: a desired that grades nothing, or
+        no window of the plant's samples."""
+        problem = desired_problem(trajectory) if kind == "desired" else None
+        return problem or placement_problem(trajectory, self._plant.latest, self._plant.oldest)
+
+    def _refuse(self, reason: str, what: str, count: int = 1) -> None:
+        self._trajectories_rejected[reason] += count
+        self.get_logger().warning(
+            f"refusing {what}: {reason} ({sum(self._trajectories_rejected.values())} refused "
+            "in all)", throttle_duration_sec=REFUSED_LOG_PERIOD_S)
+
     def _pair(self) -> None:
         """Each control trajectory with the first desired one of the same stamp and window
-        number, in order."""
+        number, in order; a pair whose points differ is refused, both halves."""
         controls, desireds = self._unpaired["control"], self._unpaired["desired"]
         for control in list(controls):
             match = next((d for d in desireds if d[0] == control[0]), None)
             if match is not None:
                 controls.remove(control)
                 desireds.remove(match)
-                self._awaiting_plant.append(
-                    ((control[0], control[1], control[2], match[2]), time.monotonic()))
+                problem = pair_problem(control[1], match[1])
+                if problem is not None:
+                    self._refuse(problem, f"window {control[0][1]}'s control and desired", 2)
+                    continue
+                self._awaiting_plant.append(((control[0], control[1], match[1]),
+                                             time.monotonic()))
         self._report_ready()
 
     def _report_ready(self) -> None:
@@ -183,7 +206,7 @@ class PidocMonitor(Node):
         now = time.monotonic()
         while self._awaiting_plant:
             pair, since = self._awaiting_plant[0]
-            if latest < pair[1][-1] - 1e-9 and now - since <= PLANT_WAIT_S and \
+            if latest < pair[1].end - 1e-9 and now - since <= PLANT_WAIT_S and \
                     len(self._awaiting_plant) <= UNPAIRED_LIMIT:
                 break
             self._awaiting_plant.pop(0)
@@ -200,11 +223,12 @@ class PidocMonitor(Node):
         self._windows_reported.add(window)
         return number, name, stem
 
-    def _report(self, key: tuple[float, int | None], t, control, desired) -> None:
+    def _report(self, key: tuple[float, int | None], trajectory: Trajectory,
+                desired: Trajectory) -> None:
         start, window = key
         number, name, stem = self._names(window)
-        # x_D = Lam sin t, x_D' = Lam cos t: Lam exactly, at every point
-        amplitude = float(np.median(np.hypot(desired[0], desired[1])))
+        t, control = trajectory.t, trajectory.values
+        amplitude = desired_amplitude(desired)
         values = parameter_values(self, self.PARAMETERS)
         control_metrics = trajectory_metrics(t, *control, amplitude)
         plant_t, plant = self._plant.over(t[0], t[-1])
@@ -257,20 +281,37 @@ class PidocMonitor(Node):
     def _input(self) -> None:
         """What came in, and what was dropped: WARN while something was since the last one."""
         dropped = self._plant.dropped
-        truth_dropped = sum(self._truth.dropped.values())
-        total = sum(dropped.values()) + truth_dropped + self._unpaired_dropped
+        commands_dropped = self._commands_rejected + self._command_timeline.dropped
+        rejected = self._trajectories_rejected
         values = {"samples_received": self._plant.received,
                   "samples_accepted": self._plant.accepted,
                   "samples_dropped": sum(dropped.values()),
                   **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
                   "samples_missing": self._plant.timeline.missing,
+                  "samples_pending": self._plant.timeline.pending,
                   "buffer_restarts": self._plant.timeline.restarts,
-                  "truth_received": self._truth.received, "truth_dropped": truth_dropped,
+                  "truth_received": self._truth.received,
+                  "truth_dropped": sum(self._truth.dropped.values()),
+                  "truth_pending": self._truth.timeline.pending,
+                  "commands_received": self._commands_received,
+                  "commands_dropped": sum(commands_dropped.values()),
+                  **{f"commands_dropped_{reason}": count
+                     for reason, count in sorted(commands_dropped.items())},
+                  "commands_pending": self._command_timeline.pending,
                   "trajectories_received": self._trajectories,
+                  "trajectories_rejected": sum(rejected.values()),
+                  **{f"trajectories_rejected_{reason}": count
+                     for reason, count in sorted(rejected.items())},
                   "trajectories_unpaired_dropped": self._unpaired_dropped,
                   "windows_waiting": len(self._awaiting_plant), "reports": self.reports}
-        (new,) = self._drops.since_last(total)
-        level, message = ("WARN", f"{new} dropped") if new else ("OK", "receiving")
+        new = self._drops.since_last(values["samples_dropped"], values["truth_dropped"],
+                                     values["commands_dropped"],
+                                     values["trajectories_rejected"]
+                                     + self._unpaired_dropped)
+        level, message = ("WARN", ", ".join(
+            f"{count} {what} dropped" for count, what in zip(new, (
+                "samples", "truth samples", "commands", "trajectories")) if count)) \
+            if any(new) else ("OK", "receiving")
         self._pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._input_status, level, message, values)]))
@@ -278,8 +319,16 @@ class PidocMonitor(Node):
     def close(self) -> int:
         """Finish the reports, and leave a last status with the final counts."""
         code = EXIT_OK if self._writer is None or self._writer.close() else EXIT_FAILED
+        pending = {what: timeline.pending for what, timeline in (
+            ("samples", self._plant.timeline), ("truth samples", self._truth.timeline),
+            ("commands", self._command_timeline)) if timeline.pending}
+        if pending:
+            self.get_logger().warning(
+                "stopping with " + ", ".join(f"{n} {what}" for what, n in pending.items())
+                + " held unused: a jump in their stamps that nothing after it confirmed "
+                "(samples_pending, truth_pending, commands_pending)")
         self._input()
-        flush(self._pub)
+        flush_status(self.get_logger(), self._pub)
         return code
 
 
@@ -297,6 +346,10 @@ class _PlantSamples:
     @property
     def latest(self) -> float:
         return self.t[-1] if self.t else -math.inf
+
+    @property
+    def oldest(self) -> float:
+        return self.t[0] if self.t else -math.inf
 
     @property
     def dropped(self) -> Counter:
