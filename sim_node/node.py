@@ -9,9 +9,10 @@ none has come for `force_timeout`). With `lockstep` the step after sample k wait
 command stamped with sample k's time (up to `lockstep_timeout`, then the last command is held
 and counted as missed). The service vdp_sim/reset starts a new episode from (x0, v0) at t = 0.
 
-Nothing it is sent stops it: forces and commands beyond `force_limit` (or not finite, or
-without the joint) are refused and counted, and a step the integrator fails on is taken again
-from the state before it, without the inputs that made it fail. A reader that cannot keep up
+Nothing it is sent stops it: parameters beyond what LSODA can step (`vdp.STEPPABLE`) are
+refused with the reason, forces and commands beyond `force_limit` (or not finite, or without
+the joint) are refused and counted, and a step the integrator fails on is taken again from
+the state before it, without the inputs that made it fail. A reader that cannot keep up
 holds stepping back (`flow`) rather than losing samples or their truth; that is counted too.
 """
 from __future__ import annotations
@@ -32,11 +33,11 @@ from pidoc_ros.core.plant import add_relative_noise
 from pidoc_ros.online.samples import force_problem
 from pidoc_ros.ros import graph, tables
 from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
-from pidoc_ros.ros.flow import flush, try_publish
+from pidoc_ros.ros.flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
 from pidoc_ros.ros.messages import command_from, nanoseconds, to_time
 from pidoc_ros.ros.parameters import declare_parameters, parameter_values
 from pidoc_ros.ros.runner import EXIT_OK, run_node, steady_timer
-from sim_node.vdp import VdpStepper
+from sim_node.vdp import VdpStepper, stepping_problem
 
 TICK_S = 0.01               # how often the executor hands the stepping loop a slice of time
 SLICE_S = 0.008             # wall time one slice may take before other callbacks get their turn
@@ -51,7 +52,7 @@ class VdpSim(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NAME, **kwargs)
-        declare_parameters(self, self.PARAMETERS)
+        declare_parameters(self, self.PARAMETERS, stepping_problem)
         self.add_post_set_parameters_callback(self._apply)
         p = parameter_values(self, self.PARAMETERS)
         self._dt, self._duration, self._noise = p["dt"], p["duration"], p["noise"]
@@ -68,6 +69,10 @@ class VdpSim(Node):
         # publish attempts a full reader refused, of vdp/charge and of vdp/truth
         self._held_back = self._truth_held_back = 0
         self._held_back_s = 0.0
+        self._publish_failures = PublishFailures()
+        # at the stop: this step's messages never published, and the streams a reader had
+        # not acknowledged everything of (what it had not, it loses)
+        self._unsent_at_stop, self._unacknowledged_at_stop = 0, []
         self._unsent: list = []     # (publisher, message): this step's, not yet out, in order
         self._problems = Rises()
         self._waiting_for = p["wait_for_subscribers"]
@@ -288,7 +293,7 @@ class VdpSim(Node):
         self._force = self._command = 0.0
         self.get_logger().error(f"{error}; refusing the force and command that caused it "
                                 f"and stepping on from there ({self._integrator_failures} "
-                                "failures so far)")
+                                "failures so far)", throttle_duration_sec=LOG_THROTTLE_S)
 
     def _send_unsent(self) -> bool:
         """This step's truth, then its sample; what a full reader refuses waits, in order.
@@ -296,8 +301,8 @@ class VdpSim(Node):
         controller answers the sample: nothing of the step is left then)."""
         while self._unsent:
             publisher, msg = self._unsent[0]
-            started = time.monotonic()
-            if not try_publish(publisher, msg):
+            started, failed = time.monotonic(), self._publish_failures.count
+            if not try_publish(publisher, msg, self._publish_failures):
                 if publisher is self._charge_pub:
                     self._held_back += 1
                 else:
@@ -308,6 +313,10 @@ class VdpSim(Node):
                     f"full); stepping waits for it (held back {self._held_back_s:.1f} s so "
                     "far)", throttle_duration_sec=LOG_THROTTLE_S)
                 return False
+            if self._publish_failures.count > failed:
+                self.get_logger().error(f"gave a message up: {self._publish_failures.last} "
+                                        f"({self._publish_failures.count} so far)",
+                                        throttle_duration_sec=LOG_THROTTLE_S)
             self._unsent.pop(0)
         self._step += 1
         return True
@@ -328,19 +337,30 @@ class VdpSim(Node):
                   "episode": self._episodes, "integrator_failures": self._integrator_failures,
                   "last_integrator_failure": self._last_failure,
                   "held_back": self._held_back, "truth_held_back": self._truth_held_back,
-                  "held_back_s": self._held_back_s}
+                  "held_back_s": self._held_back_s,
+                  "publish_failures": self._publish_failures.count,
+                  "last_publish_failure": self._publish_failures.last,
+                  "unsent_at_stop": self._unsent_at_stop,
+                  "unacknowledged_at_stop": " ".join(self._unacknowledged_at_stop)}
         self._diagnostics_pub.publish(diagnostic_array(
             self._time_reached(),
             [diagnostic_status(self._status_name, *self._level(state), values)]))
 
     def _level(self, state: str) -> tuple[str, str]:
-        """ERROR while the integrator failed since the last status, WARN while inputs were
-        refused or a reader held stepping back since then, OK otherwise."""
+        """ERROR while the integrator or a publish failed since the last status, or samples
+        were lost at the stop; WARN while inputs were refused or a reader held stepping back
+        since then; OK otherwise."""
         new = self._problems.since_last(self._integrator_failures,
                                         self._forces_rejected + self._commands_rejected,
-                                        self._held_back + self._truth_held_back)
+                                        self._held_back + self._truth_held_back,
+                                        self._publish_failures.count)
         if new[0]:
             return "ERROR", f"{state}; integrator failed: {self._last_failure}"
+        if new[3]:
+            return "ERROR", f"{state}; {new[3]} messages failed to publish: " \
+                            f"{self._publish_failures.last}"
+        if self._unsent_at_stop or self._unacknowledged_at_stop:
+            return "ERROR", f"{state}; {self._losses_at_stop()}"
         if new[1]:
             return "WARN", f"{state}; {new[1]} forces or commands refused"
         if new[2]:
@@ -356,11 +376,22 @@ class VdpSim(Node):
             self._reported = (now, self._step)
 
     def close(self) -> int:
-        """Every sample and the last status taken by their readers before the node goes (a
-        demo reports the final count from that status)."""
+        """Every sample, then the last status, taken by their readers before the node goes (a
+        demo reports the final count from that status); what did not get through is in that
+        status and the log."""
+        self._unsent_at_stop = len(self._unsent)
+        self._unacknowledged_at_stop = flush(self._charge_pub, self._truth_pub)
+        if self._unsent_at_stop or self._unacknowledged_at_stop:
+            self.get_logger().warning(f"stopping: {self._losses_at_stop()}")
         self._status()
-        flush(self._charge_pub, self._truth_pub, self._diagnostics_pub)
+        flush_status(self.get_logger(), self._diagnostics_pub)
         return EXIT_OK
+
+    def _losses_at_stop(self) -> str:
+        return (f"{self._unsent_at_stop} messages of the last step never published (a "
+                "reader's full queue held them back); readers of "
+                f"{', '.join(self._unacknowledged_at_stop) or 'no topic'} had not acknowledged "
+                f"everything within {FINAL_ACK_S:g} s, and lose what they had not")
 
 
 def _sample(stamp, x: float, x_dot: float, u: float) -> JointState:

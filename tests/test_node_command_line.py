@@ -118,3 +118,16 @@ def test_the_quoted_word_is_taken():
         process.send_signal(2)
         process.wait(10)
     assert "off on /vdp/charge -> /vdp/command" in first_line, first_line
+
+
+@pytest.mark.parametrize("node", sorted(NODES))
+@pytest.mark.parametrize("args", [["-p", "window:=500"], ["extra"],
+                                  ["--ros-args", "-p", "seed:=1", "--", "extra"]])
+def test_arguments_outside_ros_args_are_refused_with_the_usage_line(node, args):
+    done = run(node, *args, timeout=30)
+    assert done.returncode == 2, done.stdout + done.stderr
+    usage_line, reason = done.stderr.strip().splitlines()
+    assert usage_line.startswith(f"usage: python -m {NODES[node]} [--ros-args")
+    others = " ".join(args[args.index("--") + 1:] if "--" in args else args)
+    assert reason == (f"{node}: unknown arguments {others} (ROS arguments go after "
+                      "--ros-args; --help lists the parameters)")

@@ -156,19 +156,56 @@ def test_force_is_held_then_released_and_bad_forces_are_counted(listener):
     sim = start_node("vdp_sim", real_time_factor=5.0, force_timeout=0.5, wait_for_subscribers=1)
     force = listener.node.create_publisher(Float64, "/vdp/force", 10)
     listener.wait_for(lambda m: len(m["/vdp/charge"]) > 10, 30, "samples")
-    deadline = time.monotonic() + 3.0
-    while time.monotonic() < deadline:               # a steady 0.5, then one bad value
-        force.publish(Float64(data=0.5))
+    deadline = time.monotonic() + 20
+    while force.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "vdp_sim never subscribed to /vdp/force"
         time.sleep(0.05)
-    force.publish(Float64(data=math.nan))
-    held = listener.messages["/vdp/charge"][-1]
-    assert list(held.effort) == [0.5]
-    time.sleep(1.5)                                    # nothing for longer than force_timeout
-    released = listener.messages["/vdp/charge"][-1]
-    assert list(released.effort) == [0.0]
+    force.publish(Float64(data=0.5))
+    listener.wait_for(lambda m: forced(m) is not None, 30, "a sample under the force")
+    force.publish(Float64(data=math.nan))              # refused: the 0.5 stays, then expires
+    listener.wait_for(lambda m: released(m), 30, "the force released after force_timeout")
     status = listener.wait_for(
         lambda m: any(s.get("forces_rejected") == "1" for s in statuses(m, "vdp_sim: plant")),
         10, "the rejected force to be reported")
     assert status
     code, output = stop(sim)
     assert code == 0 and "Traceback" not in output
+
+
+def forced(messages) -> int | None:
+    """The index of the first sample taken under the force 0.5, if one has come."""
+    efforts = [list(msg.effort) for msg in messages["/vdp/charge"]]
+    return efforts.index([0.5]) if [0.5] in efforts else None
+
+
+def released(messages) -> bool:
+    """After the samples under 0.5 (never under the refused NaN), one back at 0."""
+    first = forced(messages)
+    efforts = [list(msg.effort) for msg in messages["/vdp/charge"][first:]]
+    return [0.0] in efforts and all(effort in ([0.5], [0.0]) for effort in efforts)
+
+
+class FailingPublisher:
+    topic_name = "/vdp/charge"
+
+    def __init__(self, error):
+        self.error = error
+
+    def publish(self, msg):
+        raise self.error
+
+
+def test_only_back_pressure_holds_a_message_back_other_failures_are_counted_apart():
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from pidoc_ros.ros.flow import PublishFailures, try_publish
+
+    failures = PublishFailures()
+    full = RCLError("Failed to publish: cannot publish data, at /project/src/rmw_publish.cpp:66")
+    assert try_publish(FailingPublisher(full), None, failures) is False
+    assert failures.count == 0
+    gone = RCLError("publisher's context is invalid, at ./src/rcl/publisher.c:393")
+    assert try_publish(FailingPublisher(gone), None, failures) is True
+    assert failures.count == 1
+    assert failures.last == "/vdp/charge: publisher's context is invalid, at " \
+                            "./src/rcl/publisher.c:393"

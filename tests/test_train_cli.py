@@ -3,8 +3,10 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from pidoc_ros.cli.train import main
+from pidoc_ros.core.files import why_unwritable
 
 SMALL = ["--layers", "1", "--neurons", "6", "--max-iter", "25", "--quiet"]
 
@@ -79,3 +81,14 @@ def test_json_dash_writes_the_result_to_stdout_with_null_for_nan(capsys):
     result = strict_json(captured.out)
     assert result["metrics"]["period_s"] is None
     assert "stopped after 25 iterations" in captured.err
+
+
+def test_a_result_that_cannot_be_written_is_one_line_exit_1_and_printed(capsys):
+    if why_unwritable("/dev/full", "file") is not None:
+        pytest.skip("/dev/full cannot be opened for writing here")
+    assert main(SMALL + ["--json", "/dev/full"]) == 1
+    captured = capsys.readouterr()
+    assert captured.err == ("pidoc-train: cannot write --json /dev/full: No space left on "
+                            "device; the result follows on stdout\n")
+    result = strict_json(captured.out[captured.out.index("\n{\n"):])
+    assert result["iterations"] == 25 and result["config"]["layers"] == 1

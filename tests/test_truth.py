@@ -258,7 +258,7 @@ def sim_in_process(monkeypatch):
     sim = VdpSim(context=context)
     sent, refuse = [], []
 
-    def try_publish(publisher, msg):
+    def try_publish(publisher, msg, failures):
         if refuse and refuse[0] == publisher.topic_name:
             refuse.pop(0)
             return False

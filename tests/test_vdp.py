@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from scipy.integrate import odeint
@@ -87,8 +89,11 @@ def test_a_step_the_integrator_fails_on_keeps_the_state_and_the_next_one_goes_on
     stepper = VdpStepper(1.0, 1.0, 0.0)
     stepper.advance_to(0.01)
     before = (stepper.t, *stepper.state)
-    with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="state before the step"):
+    with warnings.catch_warnings(record=True) as caught, pytest.raises(
+            RuntimeError, match=r"\(return code -\d: .+\); the state before the step is kept"):
+        warnings.simplefilter("always")
         stepper.advance_to(0.02, 1e300)                # finite, and beyond LSODA
+    assert not caught                                  # LSODA's reason is in the error, once
     assert (stepper.t, *stepper.state) == before
     _, x, v = simulate(1.0, 1.0, 0.0, np.array([0.0, 0.01, 0.02]))
     assert stepper.advance_to(0.02)[1:] == pytest.approx((x[2], v[2]), abs=1e-6)

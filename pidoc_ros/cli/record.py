@@ -45,7 +45,7 @@ from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.online.coverage import missed_stamps, missed_text
 from pidoc_ros.ros import graph
 from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
-from pidoc_ros.ros.flow import flush
+from pidoc_ros.ros.flow import flush_status
 from pidoc_ros.ros.runner import EXIT_FAILED, EXIT_OK, StartupError, run_node, steady_timer
 
 from .echo import matching_qos, message_class
@@ -297,7 +297,7 @@ class BagRecorder(Node):
             code = EXIT_FAILED
         unwritten = self._unwritten()
         self._status()
-        flush(self._diagnostics_pub)
+        flush_status(self.get_logger(), self._diagnostics_pub)
         missing = [f"{t} ({why})" for t, why in self._refused.items()] + \
             [f"{t} (no publisher)" for t in self._waiting()]
         missed = self._missed()
@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def __init__(self):
             super().__init__(args.out_dir, args.topics)
-    return run_node(Recording, argv)
+    return run_node(Recording, argv, arguments_parsed=True)
 
 
 if __name__ == "__main__":

@@ -57,15 +57,36 @@ def main(argv=None) -> int:
     _print_summary(summary, sys.stderr if args.json == "-" else sys.stdout)
     if args.json == "-":
         sys.stdout.write(to_json(summary))
-    elif args.json:
-        run.write_json(args.json)
-    if args.save:
-        run.write_arrays(args.save)
-    if args.plot:
-        from pidoc_ros.paper.plotting import plot_trajectory
-        plot_trajectory(args.plot, run.t, run.trajectory, run.x_free, run.v_free, cfg.amplitude,
-                        run.result.loss_history, title=_title(cfg))
-    return 0
+    return _write_files(run, args, cfg)
+
+
+def _write_files(run, args: argparse.Namespace, cfg: PidocConfig) -> int:
+    """The result files. One that cannot be written after the work is done (a full disk) is
+    one line and exit code 1, and a result that could not be written goes to stdout instead,
+    so that the run is not lost."""
+    json_file = None if args.json == "-" else args.json
+    code = 0
+    for option, path, write in (("--json", json_file, run.write_json),
+                                ("--save", args.save, run.write_arrays),
+                                ("--plot", args.plot, lambda path: _plot(run, cfg, path))):
+        if path is None:
+            continue
+        try:
+            write(path)
+        except OSError as error:
+            code = 1
+            kept = "; the result follows on stdout" if write == run.write_json else ""
+            print(f"pidoc-train: cannot write {option} {path}: {error.strerror}{kept}",
+                  file=sys.stderr)
+            if kept:
+                sys.stdout.write(to_json(run.summary()))
+    return code
+
+
+def _plot(run, cfg: PidocConfig, path: str) -> None:
+    from pidoc_ros.paper.plotting import plot_trajectory  # matplotlib only when drawing
+    plot_trajectory(path, run.t, run.trajectory, run.x_free, run.v_free, cfg.amplitude,
+                    run.result.loss_history, title=_title(cfg))
 
 
 def _progress_printer():

@@ -2,18 +2,25 @@
 
     pidoc-node --help                  the parameters (name, default, rule, meaning); no node
     pidoc-node --ros-args -p window:=1 one line on stderr, exit code 2
+    pidoc-node -p window:=500          the usage line and why, exit code 2 (no --ros-args)
 
 The signals only set a flag: the executor finishes the callback it is in, the node's
 `close()` stops its worker, and only then does the context go (rclpy's own handlers would
-invalidate the context under a publishing callback).
+invalidate the context under a publishing callback). By then the node's results and last
+status are out, so a teardown that hangs (Fast DDS can deadlock destroying a participant)
+costs nothing but time: one that has not returned within TEARDOWN_LIMIT_S, or that a second
+signal interrupts, ends the process at once with the exit code already decided.
 """
 from __future__ import annotations
 
 import difflib
+import os
 import re
+import select
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 import rclpy
@@ -32,6 +39,9 @@ from .parameters import parameters_help
 EXIT_OK, EXIT_FAILED, EXIT_BAD_START = 0, 1, 2
 ROS_PARAMETERS = {"use_sim_time", "start_type_description_service"}   # every node has them
 SPIN_PERIOD_S = 0.1
+TEARDOWN_LIMIT_S = 5.0      # how long the executor, node and context may take to go
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+TEARDOWN_DONE = 0           # the byte that says retire returned; the wakeup fd writes signals
 
 
 class StartupError(Exception):
@@ -55,6 +65,46 @@ def retire(spinner, node: Node | None) -> None:
     rclpy.try_shutdown()
 
 
+def retire_watched(spinner, node: Node | None, name: str, code: int) -> None:
+    """`retire`, with a watchdog that ends the process with `code` when it has not returned
+    within TEARDOWN_LIMIT_S or a second signal comes meanwhile. Python runs no signal handler
+    while the main thread is stuck in C, so the signal reaches the watchdog through the
+    interpreter's wakeup fd, which its C-level handler writes."""
+    wakeup, wake = os.pipe()
+    os.set_blocking(wake, False)
+    previous = signal.set_wakeup_fd(wake)
+    watchdog = threading.Thread(target=_watch_teardown, args=(wakeup, name, code),
+                                daemon=True)
+    watchdog.start()
+    try:
+        retire(spinner, node)
+    finally:
+        signal.set_wakeup_fd(previous)
+        os.write(wake, bytes([TEARDOWN_DONE]))
+        watchdog.join()
+        os.close(wake)
+        os.close(wakeup)
+
+
+def _watch_teardown(wakeup: int, name: str, code: int) -> None:
+    deadline = time.monotonic() + TEARDOWN_LIMIT_S
+    while (remaining := deadline - time.monotonic()) > 0:
+        if select.select([wakeup], [], [], remaining)[0]:
+            received = os.read(wakeup, 1)[0]
+            if received == TEARDOWN_DONE:
+                return
+            if received in STOP_SIGNALS:
+                _end_teardown(name, code, f"{signal.Signals(received).name} came")
+    _end_teardown(name, code, f"it had not returned within {TEARDOWN_LIMIT_S:g} s")
+
+
+def _end_teardown(name: str, code: int, why: str) -> None:
+    print(f"{name}: ending the ROS teardown unfinished, as {why}; the results and the last "
+          f"status were out before it began (exit code {code})", file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(code)
+
+
 def steady_timer(node: Node, period_s: float, callback):
     """A timer on the wall clock, which keeps running whatever use_sim_time says, so that
     periodic work (status, progress) is not multiplied by a fast simulation."""
@@ -69,19 +119,29 @@ def _parameter_message(error: ParameterException) -> str:
     return message
 
 
-def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
-    """The node's main(): the exit code (0 ok, 1 failed while running, 2 could not start)."""
+def run_node(node_class: type[Node], args: list[str] | None = None, *,
+             arguments_parsed: bool = False) -> int:
+    """The node's main(): the exit code (0 ok, 1 failed while running, 2 could not start).
+    Arguments outside --ros-args are refused, as ROS would ignore them without a word
+    (`pidoc-node -p window:=500`), unless the command has parsed them itself
+    (`arguments_parsed`: pidoc-record's bag and topics)."""
     args = sys.argv if args is None else args
+    prog = _program(args, node_class)
     if _wants_help(args[1:]):
-        print(usage(node_class, _program(args, node_class)))
+        print(usage(node_class, prog))
         return EXIT_OK
     name = node_class.NAME
+    others = [] if arguments_parsed else outside_ros_arguments(args[1:])
+    if others:
+        print(usage(node_class, prog).splitlines()[0], file=sys.stderr)
+        return _refuse(name, f"unknown arguments {' '.join(others)} (ROS arguments go after "
+                             "--ros-args; --help lists the parameters)")
     problem = ros_arguments_problem(args[1:], name, {s.name for s in node_class.PARAMETERS})
     if problem is not None:
         return _refuse(name, problem)
 
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, lambda *_: stop.set())
     node = spinner = None
     code = EXIT_OK
@@ -105,8 +165,8 @@ def run_node(node_class: type[Node], args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             code = max(code, node.close())
-        retire(spinner, node)
-        for sig in (signal.SIGINT, signal.SIGTERM):     # the interpreter's teardown would
+        retire_watched(spinner, node, name, code)
+        for sig in STOP_SIGNALS:                        # the interpreter's teardown would
             signal.signal(sig, signal.SIG_IGN)          # die of a second one, with -2
     return code
 
@@ -117,6 +177,19 @@ def usage(node_class: type[Node], prog: str) -> str:
     return (f"usage: {prog} [--ros-args [-p NAME:=VALUE] [--params-file FILE] "
             f"[-r FROM:=TO] ...]\n\n{summary}\n\nparameters:\n"
             f"{parameters_help(node_class.PARAMETERS)}")
+
+
+def outside_ros_arguments(args: list[str]) -> list[str]:
+    """The arguments outside every --ros-args ... [--] section: none of them is ROS's."""
+    outside, inside = [], False
+    for arg in args:
+        if arg == "--ros-args":
+            inside = True
+        elif inside and arg == "--":
+            inside = False
+        elif not inside:
+            outside.append(arg)
+    return outside
 
 
 def ros_arguments_problem(args: list[str], node: str, known: set[str]) -> str | None:
