@@ -7,7 +7,9 @@ simulated time on /clock. The applied force is a
 controller's vdp/command plus the external vdp/force (each a zero-order hold, back to 0 when
 none has come for `force_timeout`). With `lockstep` the step after sample k waits for the
 command stamped with sample k's time (up to `lockstep_timeout`, then the last command is held
-and counted as missed). The service vdp_sim/reset starts a new episode from (x0, v0) at t = 0.
+and counted as missed); running free, a command applies if it answers a sample of this
+episode, none newer than the latest and none older than the one applied. The service
+vdp_sim/reset starts a new episode from (x0, v0) at t = 0.
 
 Nothing it is sent stops it: parameters beyond what LSODA can step (`vdp.STEPPABLE`) are
 refused with the reason, forces and commands beyond `force_limit` (or not finite, or without
@@ -62,7 +64,7 @@ class VdpSim(Node):
         self._force_timeout, self._force_limit = p["force_timeout"], p["force_limit"]
         self._lockstep, self._lockstep_timeout = p["lockstep"], p["lockstep_timeout"]
         self._force, self._force_received = 0.0, -math.inf
-        self._command, self._command_received, self._command_for = 0.0, -math.inf, None
+        self._command, self._command_received = 0.0, -math.inf
         self._forces_rejected = self._commands_rejected = self._commands_missed = 0
         self._commands_received = self._commands_unmatched = self._episodes = 0
         self._integrator_failures, self._last_failure = 0, ""
@@ -105,6 +107,7 @@ class VdpSim(Node):
         self._step = 0                      # samples published so far; the next is at step * dt
         self._clock_step = -1               # the step whose time /clock last carried
         self._answered = None               # lock-step: the stamp waited for, and since when
+        self._command_for = None            # the stamp of the command applied
         self._finished = False
         self._unsent = []
         self._reported = (time.monotonic(), 0)
@@ -164,7 +167,7 @@ class VdpSim(Node):
                                       "so far)", throttle_duration_sec=LOG_THROTTLE_S)
             return
         stamp = nanoseconds(msg.header.stamp)
-        if self._lockstep and (self._answered is None or stamp != self._answered[0]):
+        if not self._answers_a_sample(stamp):
             self._commands_unmatched += 1
             return
         self._commands_received += 1
@@ -172,6 +175,15 @@ class VdpSim(Node):
             command, time.monotonic(), stamp
         if self._lockstep and self._steps_due(time.monotonic()) > 0:
             self._lockstep_step()
+
+    def _answers_a_sample(self, stamp: int) -> bool:
+        """Whether a command is the answer to a sample this episode published: in lock-step
+        the one waited for; running free, any up to the latest and none older than the one
+        applied (a controller that answered a stray has a stamp from elsewhere)."""
+        if self._lockstep:
+            return self._answered is not None and stamp == self._answered[0]
+        return self._step > 0 and stamp <= nanoseconds(self._time_reached()) and (
+            self._command_for is None or stamp >= self._command_for)
 
     def _steps_due(self, now: float) -> int:
         if self._real_time_factor == 0.0:

@@ -127,3 +127,34 @@ def network_path(request, monkeypatch):
                         lambda *args: calls.append(args) or real_forward(*args))
     yield request.param
     assert calls, "the network never ran on the kernel"
+
+
+@pytest.fixture
+def sim_in_process(monkeypatch):
+    """vdp_sim built in process, its publishes through a stand-in for `try_publish` that
+    refuses (as a full reader's queue does) the topics this test lists, once per entry;
+    (the node, what was sent as (topic, step), the topics to refuse)."""
+    import rclpy
+    from rclpy.context import Context
+
+    import sim_node.node
+    from pidoc_ros.ros.messages import seconds
+
+    context = Context()
+    rclpy.init(context=context)
+    sim = sim_node.node.VdpSim(context=context)
+    dt = sim.get_parameter("dt").value
+    sent, refuse = [], []
+
+    def try_publish(publisher, msg, failures):
+        if refuse and refuse[0] == publisher.topic_name:
+            refuse.pop(0)
+            return False
+        sent.append((publisher.topic_name, round(seconds(msg.header.stamp) / dt)))
+        return True
+    monkeypatch.setattr(sim_node.node, "try_publish", try_publish)
+    try:
+        yield sim, sent, refuse
+    finally:
+        sim.destroy_node()
+        rclpy.try_shutdown(context=context)

@@ -159,3 +159,4 @@ def stop_cleanly_together(processes: dict[str, subprocess.Popen]) -> None:
     for name, (code, output) in outputs.items():
         assert code == 0, f"{name} exited with {code}:\n{output}"
         assert "Traceback" not in output, output
+

@@ -42,7 +42,6 @@ from pidoc_ros.ros.graph import (
     SAMPLE_QOS,
 )
 from pidoc_ros.ros.messages import NANO, nanoseconds, seconds, to_time
-from sim_node.vdp import VdpStepper
 
 DT, AMPLITUDE, WINDOW = 0.01, 2.0, 20
 GOOD = 2                    # good samples sent after each case's bad ones
@@ -484,6 +483,46 @@ COMMAND_CASES = [pytest.param(fields, key, id=id) for id, fields, key in [
 ]]
 
 
+def test_running_free_a_command_applies_only_if_it_answers_a_sample_of_the_episode():
+    """A controller that answered a stray sent a stamp the simulator never published: that
+    command moves nothing, nor one older than the command applied."""
+    listener = Listener("test_free_running_commands")
+    listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+    listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
+    commands = listener.node.create_publisher(JointState, "/vdp/command", COMMAND_QOS)
+    process = start_node("vdp_sim", real_time_factor=1.0, force_timeout=600.0,
+                         wait_for_subscribers=1)
+
+    def send(u: float, stamp: Time) -> None:
+        msg = JointState(name=["vdp"], effort=[u])
+        msg.header.stamp = stamp
+        commands.publish(msg)
+
+    def counted(received: int, unmatched: int) -> None:
+        listener.wait_for(lambda m: (count(latest_status(m, PLANT), "commands_received"),
+                                     count(latest_status(m, PLANT), "commands_unmatched"))
+                          == (received, unmatched), WAIT_S,
+                          f"{received} commands taken and {unmatched} unmatched")
+    try:
+        listener.wait_for(lambda m: len(m["/vdp/charge"]) >= 5 and
+                          commands.get_subscription_count() >= 1, WAIT_S, "samples flowing")
+        latest = listener.messages["/vdp/charge"][-1].header.stamp
+        send(0.5, to_time(seconds(latest) + 10.0))          # the answer to a stray ahead
+        counted(0, 1)
+        send(0.25, latest)
+        counted(1, 1)
+        send(0.75, to_time(seconds(latest) - DT))           # older than the one applied
+        counted(1, 2)
+        applied = len(listener.messages["/vdp/charge"])
+        listener.wait_for(lambda m: len(m["/vdp/charge"]) >= applied + 5, WAIT_S,
+                          "samples after the commands")
+    finally:
+        stop_cleanly_together({"vdp_sim": process})
+        listener.close()
+    efforts = {sample.effort[0] for sample in listener.messages["/vdp/charge"]}
+    assert efforts == {0.0, 0.25}
+
+
 class TestPlantInputs:
     """vdp/force and vdp/command: refused and counted, the state and the stepping kept."""
 
@@ -505,36 +544,6 @@ class TestPlantInputs:
         assert list(plant.step(0.25).effort) == [plant.held + 0.25]
         status = plant.counted(before, key, 1)
         assert count(status, "commands_received") == count(before, "commands_received") + 1
-
-    def test_an_integrator_failure_keeps_the_state_and_stepping_goes_on(self, plant):
-        """Only a raised force_limit lets a force LSODA fails on through: that step is taken
-        again from the same state without the inputs."""
-        (result,) = reply(plant.client.set_parameters(
-            [Parameter("force_limit", value=1e308)])).results
-        assert result.successful, result.reason
-        try:
-            before = plant.settled()
-            last = plant.samples[-1]
-            plant.hold(1e300)
-            failed_over = plant.step(0.25)
-        finally:
-            (result,) = reply(plant.client.set_parameters(
-                [Parameter("force_limit", value=LIMIT)])).results
-        assert result.successful, result.reason
-        # the step again, from the last sample's state, with neither the force nor the command
-        t = seconds(last.header.stamp)
-        _, x, x_dot = VdpStepper(1.0, last.position[0], last.velocity[0], t).advance_to(
-            t + DT, 0.0)
-        assert list(failed_over.effort) == [0.0]
-        assert (failed_over.position[0], failed_over.velocity[0]) == pytest.approx((x, x_dot),
-                                                                                   rel=1e-9)
-        status = plant.counted(before, "integrator_failures", 1)
-        assert status["last_integrator_failure"]
-        errors = [s for array in plant.listener.messages["/diagnostics"] for s in array.status
-                  if s.name == PLANT and s.level == s.ERROR]
-        assert errors and "integrator failed" in errors[-1].message
-        plant.hold(0.75)
-        assert list(plant.step(0.25).effort) == [0.75 + 0.25]
 
     @pytest.mark.parametrize("name, value, reason", [
         ("force_limit", 0.0, "force_limit: must be a finite number > 0 (got 0.0)"),

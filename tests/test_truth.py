@@ -4,22 +4,25 @@ import math
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rosgraph import Listener, latest_status, reply, start_node, statuses, stop_cleanly
+from rosgraph import (
+    Listener,
+    latest_status,
+    reply,
+    start_node,
+    statuses,
+    stop_cleanly,
+)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-import sim_node.node
 from pidoc_ros.cli.episodes import Episode
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
 from pidoc_ros.core.plant import add_relative_noise, simulate
 from pidoc_ros.ros.graph import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import nanoseconds, seconds, to_time, trajectory_msg
-from sim_node.node import VdpSim
 
 DT, DURATION, NOISE = 0.01, 2.0, 0.05
 SAMPLES = int(round(DURATION / DT)) + 1
@@ -247,29 +250,6 @@ def test_the_monitor_reports_the_plant_on_its_truth_beside_the_measured_samples(
         finally:
             listener.close()
 
-
-
-@pytest.fixture
-def sim_in_process(monkeypatch):
-    """vdp_sim built in process, its publishes through a stand-in for `try_publish` that
-    refuses (as a full reader's queue does) the topics this test lists, once per entry."""
-    context = Context()
-    rclpy.init(context=context)
-    sim = VdpSim(context=context)
-    sent, refuse = [], []
-
-    def try_publish(publisher, msg, failures):
-        if refuse and refuse[0] == publisher.topic_name:
-            refuse.pop(0)
-            return False
-        sent.append((publisher.topic_name, round(seconds(msg.header.stamp) / DT)))
-        return True
-    monkeypatch.setattr(sim_node.node, "try_publish", try_publish)
-    try:
-        yield sim, sent, refuse
-    finally:
-        sim.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def test_what_a_full_reader_refuses_holds_the_step_back_and_goes_out_in_order(sim_in_process):
