@@ -192,7 +192,7 @@ def rogue_zeros(stream):
 
 def sample_case(id, messages, dropped=None, controller=0, missing=0, taken=0):
     """`dropped`: what pidoc and the monitor drop, by reason; `controller`: how many the
-    controller drops (it reads samples but keeps no time base: strays are answered);
+    controller drops (strays and duplicates it answers, counted out of sequence);
     `taken`: how many of the case's own messages pidoc and the monitor still use."""
     return pytest.param(messages, dropped or {}, controller, missing, taken, id=id)
 
@@ -268,7 +268,8 @@ class TestSamples:
                                                                        slot):
         """x = 999 stamped `ahead` spacings on, when pidoc's buffer holds `slot` samples
         (WINDOW - 1: it would end the window); the real stream goes on behind it. The
-        controller keeps no time base, and answers it."""
+        controller answers it (a lock-step simulator waits for no answer it cannot get),
+        and counts it out of sequence, apart from pidoc's windows."""
         buffered = count(readers.latest()["pidoc"], "buffered")
         pad = readers.stream.real((slot - buffered) % WINDOW)
         stray = sample(readers.stream.last + ahead * DT, position=[999.0])
@@ -287,6 +288,8 @@ class TestSamples:
         ctl, ctl_before = after["vdp_controller"], before["vdp_controller"]
         assert count(ctl, "samples_answered") - count(ctl_before, "samples_answered") \
             == len(msgs) + GOOD
+        assert count(ctl, "samples_out_of_sequence_stray_stamp") \
+            - count(ctl_before, "samples_out_of_sequence_stray_stamp") == 1
 
     def test_a_far_future_stamp_never_starts_a_window(self, readers):
         """The stray comes where the next window would start; the window starts with the

@@ -164,9 +164,11 @@ class TestKilledMidRun:
         before = graph.latest()
         graph.kill(victim)
         mark = graph.mark()
-        for name in graph.processes:          # without samples the readers only stay up
+        for name in graph.processes:
+            # without samples the readers only stay up, with what they had counted (above
+            # the count before, less one: at least as much)
             key = PROGRESS[name][1]
-            graph.rises(mark, name, key, -1 if victim == "vdp_sim" else count(before[name], key),
+            graph.rises(mark, name, key, count(before[name], key) - (victim == "vdp_sim"),
                         f"{name} to go on without {victim}")
         assert_alive(graph.processes)
         graph.start(victim)

@@ -19,6 +19,7 @@ JUMP_SPACINGS = 100      # a jump ahead believed up to this many spacings is a g
                          # new time base
 GAP_SPACINGS = 1.5       # a spacing this many times the usual one means samples are missing,
                          # and must be confirmed
+PENDING = "held unused: a jump in their stamps that nothing after it confirmed"  # at a stop
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.files import to_json, why_unwritable, write_whole
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
-from pidoc_ros.online.samples import Timeline
+from pidoc_ros.online.samples import PENDING, Timeline
 from pidoc_ros.online.trajectories import (
     Trajectory,
     desired_amplitude,
@@ -325,8 +325,7 @@ class PidocMonitor(Node):
         if pending:
             self.get_logger().warning(
                 "stopping with " + ", ".join(f"{n} {what}" for what, n in pending.items())
-                + " held unused: a jump in their stamps that nothing after it confirmed "
-                "(samples_pending, truth_pending, commands_pending)")
+                + f" {PENDING} (samples_pending, truth_pending, commands_pending)")
         self._input()
         flush_status(self.get_logger(), self._pub)
         return code

@@ -24,12 +24,13 @@ from trajectory_msgs.msg import JointTrajectory
 from pidoc_ros.core.config import ConfigError, PidocConfig
 from pidoc_ros.core.desired import desired_trajectory
 from pidoc_ros.core.identification import IdentifySettings
+from pidoc_ros.online.samples import PENDING
 from pidoc_ros.online.windowing import Windower
 from pidoc_ros.online.worker import Job, Outcome, TrainingWorker
 
 from . import graph, tables
 from .diagnostics import Rises, diagnostic_array, diagnostic_status
-from .flow import flush
+from .flow import flush_status
 from .messages import model_msg, sample_from, trajectory_msg
 from .parameters import declare_parameters, parameter_values
 from .runner import EXIT_FAILED, EXIT_OK, run_node, steady_timer
@@ -263,6 +264,7 @@ class PidocNode(Node):
             "windows_cancelled": self._not_trained[1],
             "samples_accepted": windower.accepted,
             "samples_missing": windower.timeline.missing,
+            "samples_pending": windower.timeline.pending,
             "samples_dropped": sum(dropped.values()),
             **{f"dropped_{reason}": count for reason, count in sorted(dropped.items())},
             "buffer_restarts": windower.restarts,
@@ -313,8 +315,11 @@ class PidocNode(Node):
         """Stop and join the training thread before the node goes, and leave a last status
         with the final counts; the exit code."""
         code = EXIT_OK if self._worker.close() else EXIT_FAILED
+        if pending := self._windower.timeline.pending:
+            self.get_logger().warning(f"stopping with {pending} samples {PENDING} "
+                                      "(samples_pending)")
         self._status()
-        flush(self._diagnostics_pub)
+        flush_status(self.get_logger(), self._diagnostics_pub)
         return code
 
 
