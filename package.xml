@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <!-- The ROS 2 face of the project, for colcon and rosdep. pyproject.toml is the source of the
      Python metadata and the console scripts; the name, version, description and license here
-     must equal its (tests/test_colcon_package.py checks). -->
+     must equal its, the license setup.cfg's (tests/test_colcon_package.py checks). -->
 <package format="3">
   <name>pidoc_ros</name>
   <version>0.1.0</version>
@@ -10,9 +10,9 @@
   <maintainer email="maintainers@users.noreply.pidocros.example">pidoc_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- setup.py runs under colcon's own Python: the license string of pyproject.toml (PEP 639)
-       needs setuptools 77 or newer there -->
-  <buildtool_depend version_gte="77">python3-setuptools</buildtool_depend>
+  <!-- setup.py runs under colcon's own Python; 65 is the oldest setuptools the build is
+       tested with (tests/test_colcon_package.py; Ubuntu 24.04 ships 68.1.2) -->
+  <buildtool_depend version_gte="65">python3-setuptools</buildtool_depend>
 
   <exec_depend>rclpy</exec_depend>
   <!-- the flow control (pidoc_ros/ros/flow.py) is Fast DDS's, with its profile fastdds.xml -->

@@ -1,5 +1,5 @@
-"""colcon's ament_python build runs `setup.py`; the metadata is in pyproject.toml, the ROS
-layout in setup.cfg."""
+"""colcon's ament_python build runs `setup.py`; the metadata is in pyproject.toml (the license
+in setup.cfg), the ROS layout in setup.cfg."""
 from setuptools import setup
 
 setup()

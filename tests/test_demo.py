@@ -31,8 +31,12 @@ def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
     assert [window["window"] for window in summary["windows"]] == [0, 1]   # pidoc's numbers
     assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == \
         summary["monitor_status"]["samples_received"] == 1000
-    for window in summary["windows"]:
-        assert window["iterations"] <= 60 and window["control_rmse_x"] >= 0
+    for number, window in enumerate(summary["windows"]):
+        assert 0 < window["iterations"] <= 60                   # trained, within the cap
+        # the monitor's measurement of the window, as its report has it (statuses: 6 digits)
+        report = json.loads((tmp_path / f"window_{number:04d}.json").read_text())
+        assert report["window"] == number and report["control"]["rmse_x"] > 0
+        assert window["control_rmse_x"] == pytest.approx(report["control"]["rmse_x"], rel=1e-5)
     assert (tmp_path / "window_0000.png").exists() and (tmp_path / "window_0001.json").exists()
     with Reader(tmp_path / "bag") as bag:      # the run, recorded: every sample published
         counts = {c.topic: c.msgcount for c in bag.connections}

@@ -1,6 +1,5 @@
 import subprocess
 import sys
-import time
 
 import numpy as np
 import yaml
@@ -50,8 +49,10 @@ def test_echo_replays_a_latched_topic_to_a_late_reader():
     listener = Listener("latched_publisher")
     try:
         publisher = listener.node.create_publisher(JointTrajectory, "/pidoc/control", LATCHED_QOS)
+        listener.subscribe(JointTrajectory, "/pidoc/control", LATCHED_QOS)
         publisher.publish(trajectory())
-        time.sleep(0.5)
+        # out and latched: a reader of the graph has it (echo is the late one)
+        listener.wait_for(lambda messages: messages["/pidoc/control"], 30, "the trajectory")
         done = echo("/pidoc/control", "--once", "--timeout", "30")
         assert done.returncode == 0, done.stderr
         assert done.stdout.endswith("---\n")

@@ -32,7 +32,7 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
     done = _run(["pidoc_ros.cli.demo", "--closed-loop", "--episodes", "2", "--window",
                  str(SAMPLES), "--real-time-factor", "0", *SMALL_PIDOC, "--output-dir",
                  str(tmp_path), "--domain-id", _domain(2)])
-    assert "| episode | reference |" in done.stdout
+    assert "| episode | the plant follows |" in done.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "done"
     assert set(summary["exit_codes"].values()) == {0}
@@ -46,7 +46,7 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
         # no noise: the truth of every sample came, and is what was measured
         assert episode["true_plant_rmse_x"] == episode["plant_rmse_x"]
         assert episode["true_plant_max_abs_error"] == episode["plant_max_abs_error"]
-        assert episode["training"]["iterations"] <= 50         # PIDOC trained on every episode
+        assert 0 < episode["training"]["iterations"] <= 50     # PIDOC trained on every episode
     for episode in controlled:
         # the plant follows what PIDOC published, whatever that is against Lam sin t
         assert episode["reference_missing"] == 0 and episode["effort_max"] > 0

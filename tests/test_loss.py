@@ -103,6 +103,22 @@ def test_loss_terms_on_explicit_arrays():
     assert terms.desired.item() == pytest.approx((-0.5 - 1.0) ** 2 + (0.0 - 1.0) ** 2)
 
 
+@pytest.mark.parametrize("reduction, by_hand", [
+    # x_D - x = (0 - 1, 1 - 2), x_D'' - x'' = (0 - 0.5, -1 + 1): squares 1 + 1 and 0.25 + 0
+    ("sum", (1.0 + 1.0) + (0.25 + 0.0)),
+    ("mean", (1.0 + 1.0) / 2 + (0.25 + 0.0) / 2),
+])
+def test_the_decoupled_form_adds_its_two_squares(reduction, by_hand):
+    """The squares differ, so that neither counted twice nor the paper's square of the sum
+    (3.25 summed) gives the figure."""
+    trajectory = torch.tensor([[1.0, 2.0], [0.0, 0.0], [0.5, -1.0]], dtype=torch.float64)
+    desired = (torch.tensor([0.0, 1.0], dtype=torch.float64),
+               torch.tensor([0.0, -1.0], dtype=torch.float64))
+    terms = loss_terms(trajectory, torch.zeros(2, dtype=torch.float64), 1.0, desired, 1.0,
+                       reduction, desired_loss="decoupled")
+    assert terms.desired.item() == pytest.approx(by_hand, rel=1e-15)
+
+
 def test_the_paper_form_scores_any_phase_of_the_right_frequency_zero_the_decoupled_does_not():
     t = torch.linspace(0.0, 30.0, 3000, dtype=torch.float64)
     shifted = 2.0 * torch.sin(t - 1.0)            # x'' + x = 0, but 1 s late

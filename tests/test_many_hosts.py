@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from pidoc_ros.cli.hosts import EXIT_NO_NAMESPACES
+from pidoc_ros.cli.hosts import EXIT_FAILED, EXIT_NO_NAMESPACES
 
 SAMPLES = 3000                      # 10 s at the demo's real_time_factor 3, the cut within
 SMALL = ["--windows", "2", "--window", str(SAMPLES // 2), "--hop", str(SAMPLES // 2),
@@ -56,7 +56,7 @@ def test_three_hosts_give_the_loopback_figures_and_survive_a_cut_link(tmp_path):
     # every sample published, during the cut too, reached pidoc and the monitor
     assert summary["samples_published"] == summary["pidoc_status"]["samples_accepted"] == SAMPLES
     assert summary["pidoc_status"]["samples_dropped"] == 0
-    assert summary["monitor_status"].get("samples_received", SAMPLES) == SAMPLES
+    assert summary["monitor_status"]["samples_received"] == SAMPLES
     for log in (tmp_path / "hosts" / "logs").glob("*.log"):
         assert "Traceback" not in log.read_text(), log
 
@@ -64,3 +64,28 @@ def test_three_hosts_give_the_loopback_figures_and_survive_a_cut_link(tmp_path):
     assert loopback.returncode == 0, loopback.stdout + loopback.stderr
     figures = _figures(tmp_path / "hosts")
     assert len(figures) == 2 and figures == _figures(tmp_path / "loopback")
+
+
+# `ip` as it fails for want of permission (not root; no CAP_SYS_ADMIN) and otherwise
+@pytest.mark.parametrize("failing, says, code", [
+    ("netns add", "mount --make-shared /run/netns failed: Operation not permitted",
+     EXIT_NO_NAMESPACES),
+    ("netns add", 'Cannot create namespace file "/run/netns/x": Permission denied',
+     EXIT_NO_NAMESPACES),
+    ("type veth", "Error: Unknown device type.", EXIT_FAILED),
+])
+def test_only_a_missing_permission_counts_as_namespaces_that_cannot_be_made(
+        tmp_path, failing, says, code):
+    """The test above skips on EXIT_NO_NAMESPACES: any other failure must fail it."""
+    fake = tmp_path / "bin" / "ip"
+    fake.parent.mkdir()
+    fake.write_text(f'#!/bin/sh\ncase " $* " in *" {failing} "*) echo \'{says}\' >&2; '
+                    "exit 2;; esac\n")
+    fake.chmod(0o755)
+    done = subprocess.run(
+        [sys.executable, "-m", "pidoc_ros.cli.hosts", "--output-dir", str(tmp_path / "out"),
+         "--domain-id", str(int(os.environ["ROS_DOMAIN_ID"]) + 5)],
+        env={**os.environ, "PATH": f"{fake.parent}{os.pathsep}{os.environ['PATH']}"},
+        capture_output=True, text=True, timeout=60)
+    assert done.returncode == code, done.stdout + done.stderr
+    assert says in done.stderr

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import errno
 import os
 import re
 import shutil
@@ -60,15 +61,25 @@ OVER_THE_LINKS = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
 IN_FLIGHT_S = 0.5                   # after the link goes down, what was on its way may land
 
 
+# how `ip` says it lacks the permission (root, or CAP_SYS_ADMIN in a container)
+DENIED = (os.strerror(errno.EPERM), os.strerror(errno.EACCES))
+
+
 class NetworkError(Exception):
-    """An `ip` command failed; one line."""
+    """An `ip` command failed; one line. `denied`: for want of permission, which this
+    machine's user can give (the others are faults)."""
+
+    def __init__(self, message: str, denied: bool = False):
+        super().__init__(message)
+        self.denied = denied
 
 
 def ip(*args: str) -> None:
     done = subprocess.run(["ip", *args], capture_output=True, text=True)
     if done.returncode != 0:
         raise NetworkError(f"ip {' '.join(args)}: "
-                           f"{done.stderr.strip() or f'exit code {done.returncode}'}")
+                           f"{done.stderr.strip() or f'exit code {done.returncode}'}",
+                           denied=any(reason in done.stderr for reason in DENIED))
 
 
 @dataclass(frozen=True)
@@ -287,9 +298,9 @@ def main(argv=None) -> int:
     try:
         network.build()
     except NetworkError as error:
-        print(f"pidoc-hosts: cannot make network namespaces (root needed): {error}",
-              file=sys.stderr)
-        return EXIT_NO_NAMESPACES
+        why = " (root needed)" if error.denied else ""
+        print(f"pidoc-hosts: cannot make network namespaces{why}: {error}", file=sys.stderr)
+        return EXIT_NO_NAMESPACES if error.denied else EXIT_FAILED
     try:
         return run(args, out, domain, network, stopping)
     except NetworkError as error:

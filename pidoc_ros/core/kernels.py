@@ -50,7 +50,11 @@ def _cpu_identity() -> str:
 
 
 class _Unavailable(Exception):
-    pass
+    """No C compiler: the tensor operations, as designed."""
+
+
+class BuildError(Exception):
+    """A compiler is there, but the kernel did not compile, link or load: a fault."""
 
 
 def _call_type(real) -> type[ctypes.Structure]:
@@ -70,11 +74,20 @@ def _library() -> ctypes.CDLL | None:
     if os.environ.get("PIDOC_KERNELS", "c") == "torch":
         return None
     try:
-        library = ctypes.CDLL(str(_built_library()))
-    except (_Unavailable, OSError, subprocess.SubprocessError) as error:
+        return _loaded_library()
+    except (_Unavailable, BuildError) as error:
         log.warning("the network's C kernel is unavailable, so it runs as tensor operations "
                     "(about 3x slower): %s", error)
         return None
+
+
+def _loaded_library() -> ctypes.CDLL:
+    """The kernel, built if need be; raises `_Unavailable` without a compiler, `BuildError`
+    when one is there and the build or the load fails."""
+    try:
+        library = ctypes.CDLL(str(_built_library()))
+    except (OSError, subprocess.SubprocessError) as error:
+        raise BuildError(str(error)) from error
     for dtype, (_, suffix, _) in TYPES.items():
         entry = getattr(library, f"network_{suffix}")
         entry.argtypes = [ctypes.POINTER(CALLS[dtype])]
@@ -87,15 +100,21 @@ def path(dtype: torch.dtype, device: str = "cpu") -> str:
     return "c" if device == "cpu" and dtype in TYPES and _library() is not None else "torch"
 
 
+def compiler() -> str | None:
+    """The C compiler the kernel is built with ($CC, else cc or gcc), where there is one."""
+    named = os.environ.get("CC")
+    return shutil.which(named) if named else shutil.which("cc") or shutil.which("gcc")
+
+
 def _built_library() -> Path:
     """The library for this source, compiler and CPU, built into the cache if not there."""
-    compiler = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        raise _Unavailable("no C compiler")
-    version = subprocess.run([compiler, "--version"], capture_output=True, text=True,
+    compiler_path = compiler()
+    if compiler_path is None:
+        raise _Unavailable("no C compiler ($CC, cc or gcc)")
+    version = subprocess.run([compiler_path, "--version"], capture_output=True, text=True,
                              timeout=30).stdout
     source = resources.files("pidoc_ros.core").joinpath("_kernels.c").read_bytes()
-    settings = "\0".join([version, compiler, *COMPILE, *LINK,
+    settings = "\0".join([version, compiler_path, *COMPILE, *LINK,
                           repr(sorted(name for name, _, _ in TYPES.values())),
                           platform.machine(), _cpu_identity()])
     key = hashlib.sha256(source + b"\0" + settings.encode()).hexdigest()[:16]
@@ -107,12 +126,12 @@ def _built_library() -> Path:
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         (Path(tmp) / "kernels.c").write_bytes(source)
         objects = [f"{suffix}.o" for _, suffix, _ in TYPES.values()]
-        steps = [[compiler, *COMPILE, f"-DREAL={real}", f"-DSUFFIX={suffix}", "kernels.c",
+        steps = [[compiler_path, *COMPILE, f"-DREAL={real}", f"-DSUFFIX={suffix}", "kernels.c",
                   "-o", f"{suffix}.o"] for real, suffix, _ in TYPES.values()]
-        for step in [*steps, [compiler, *LINK, *objects, "-o", "kernels.so", "-lm"]]:
+        for step in [*steps, [compiler_path, *LINK, *objects, "-o", "kernels.so", "-lm"]]:
             done = subprocess.run(step, cwd=tmp, capture_output=True, text=True, timeout=120)
             if done.returncode != 0:
-                raise _Unavailable(f"the build failed: {done.stderr.strip()[-500:]}")
+                raise BuildError(f"the build failed: {done.stderr.strip()[-500:]}")
         os.replace(Path(tmp) / "kernels.so", path)    # whole or not at all, for parallel builds
     return path
 
