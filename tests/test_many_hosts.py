@@ -44,6 +44,8 @@ def test_three_hosts_give_the_loopback_figures_and_survive_a_cut_link(tmp_path):
     made = {network["switch"], *(host["namespace"] for host in network["hosts"].values())}
     assert not made & left
 
+    # a cut longer than the package profile's 2 s lease: the hosts' nodes had Fast DDS's 20 s
+    assert "<sec>20</sec>" in (tmp_path / "hosts" / "fastdds.xml").read_text()
     cut = network["cut"]
     assert cut["state"] == "restored"
     assert cut["accepted_at_down"] < SAMPLES // 2           # cut within the first window

@@ -58,6 +58,8 @@ CLONE_NEWNET = 0x40000000
 # the links only: the namespaces share /dev/shm, which Fast DDS's shared memory would use
 OVER_THE_LINKS = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
                   "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+# a link may drop for longer than the package profile's 2 s lease: Fast DDS's own 20 s
+LINK_LEASE_S = 20
 IN_FLIGHT_S = 0.5                   # after the link goes down, what was on its way may land
 
 
@@ -314,8 +316,12 @@ def main(argv=None) -> int:
 def run(args: argparse.Namespace, out: Path, domain: int, network: Network,
         stopping: list[int]) -> int:
     """The demo's graph, one node per host, followed from the operator host."""
-    env = {**graph_environment(domain), **OVER_THE_LINKS}
-    os.environ.update(OVER_THE_LINKS)               # for this process's own participant
+    from pidoc_ros.ros.flow import PROFILES_VARIABLE, profiles_with_lease  # imports rclpy
+
+    over_the_links = {**OVER_THE_LINKS, PROFILES_VARIABLE: str(profiles_with_lease(
+        out / "fastdds.xml", LINK_LEASE_S))}
+    env = {**graph_environment(domain), **over_the_links}
+    os.environ.update(over_the_links)               # for this process's own participant
     kids = [replace(child, command=network.command(child.name, child.command))
             for child in children(args, out)]
     follower = LinkFollower(TrainingProgress(args.window))

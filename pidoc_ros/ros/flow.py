@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from xml.etree import ElementTree
 
 from rclpy._rclpy_pybind11 import InvalidHandle, RCLError
 from rclpy.duration import Duration
@@ -23,6 +24,7 @@ from rclpy.duration import Duration
 FINAL_ACK_S = 3.0           # how long a stopping node waits for its readers to take the last
 PROFILES_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"      # as Fast DDS 2.14 reads it
 PROFILES = Path(__file__).with_name("fastdds.xml")
+PROFILES_NAMESPACE = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
 BACK_PRESSURE = "cannot publish data"     # rmw_fastrtps's words when DataWriter::write fails
 
 
@@ -36,6 +38,18 @@ class PublishFailures:
     def record(self, topic: str, error: Exception) -> None:
         self.count += 1
         self.last = f"{topic}: {error}"
+
+
+def profiles_with_lease(path: Path, lease_s: int) -> Path:
+    """This package's profile, with a participant lease of `lease_s` written to `path`: its
+    2 s notices a dead reader on one machine quickly, but ends every match over a link that
+    drops for longer (several machines, `pidoc-hosts`)."""
+    ElementTree.register_namespace("", PROFILES_NAMESPACE)
+    tree = ElementTree.parse(PROFILES)
+    (lease,) = tree.getroot().iter(f"{{{PROFILES_NAMESPACE}}}leaseDuration")
+    lease.find(f"{{{PROFILES_NAMESPACE}}}sec").text = str(lease_s)
+    tree.write(path, encoding="UTF-8", xml_declaration=True)
+    return path
 
 
 def load_profiles() -> None:
