@@ -91,7 +91,9 @@ def colcon_build(request, tmp_path_factory):
     stock setuptools: source copy, files copied, install base, and what colcon logged."""
     colcon = COLCON
     if request.param is not None:
-        venv = venv_with_setuptools(request.param, request.config.cache.mkdir("colcon-venvs"))
+        cache = request.config.cache.mkdir("colcon-venvs") if hasattr(
+            request.config, "cache") else tmp_path_factory.mktemp("colcon-venvs")  # no cache
+        venv = venv_with_setuptools(request.param, cache)
         used = subprocess.run([str(venv / "bin/python"), "-c",
                                "import setuptools; print(setuptools.__version__)"],
                               capture_output=True, text=True, check=True, timeout=RUN_S)

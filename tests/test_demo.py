@@ -38,6 +38,9 @@ def test_demo_runs_the_three_nodes_and_reports(tmp_path, real_time_factor):
         assert report["window"] == number and report["control"]["rmse_x"] > 0
         assert window["control_rmse_x"] == pytest.approx(report["control"]["rmse_x"], rel=1e-5)
     assert (tmp_path / "window_0000.png").exists() and (tmp_path / "window_0001.json").exists()
+    # both reports drawn before the monitor was stopped (its last status counts them)
+    assert (summary["monitor_status"]["reports_written"],
+            summary["monitor_status"]["reports_unwritten"]) == (2, 0)
     with Reader(tmp_path / "bag") as bag:      # the run, recorded: every sample published
         counts = {c.topic: c.msgcount for c in bag.connections}
         assert sum(1 for _ in bag.messages([c for c in bag.connections

@@ -36,6 +36,7 @@ from .processes import (
     node_child,
     print_recording,
     recorder_child,
+    reports_out,
     start,
     status_values,
     stop_all,
@@ -186,6 +187,11 @@ class Follower:
         return sum("control" in window and start in self.seen.training
                    for start, window in self.seen.windows.items())
 
+    def reports_out(self) -> bool:
+        """The monitor has written a report for every window measured (`reports_out`)."""
+        return reports_out(self.seen.monitor,
+                           sum("control" in window for window in self.seen.windows.values()))
+
     def windows_lost(self, wanted: int) -> str | None:
         """Why fewer than `wanted` windows will come, once pidoc has accounted for each of
         them (the sim stops after the wanted windows) and the monitor has measured every one
@@ -266,8 +272,10 @@ def follow(args: argparse.Namespace, kids: list[Child], domain: int, stop: Calla
         if outcome == "done":
             # A short run can end before discovery has matched this process with the sim
             # (seconds, on a loaded machine); its last status would then reach nobody.
+            # The monitor's figures are drawn before it is stopped, not while it stops.
             deadline = time.monotonic() + HEARD_FROM_WAIT_S
-            while not follower.seen.sim and time.monotonic() < deadline and not stop():
+            while not (follower.seen.sim and follower.reports_out()) and \
+                    time.monotonic() < deadline and not stop():
                 turn()
     finally:
         stop_all(kids, while_waiting=lambda: spinner.spin_once(timeout_sec=0.05))

@@ -28,6 +28,7 @@ from .processes import (
     graph_environment,
     node_child,
     print_recording,
+    reports_out,
     start,
     status_values,
     stop_all,
@@ -228,6 +229,7 @@ class Recorder:
         self._monitor = {graph.status_name(tables.MONITOR_NODE, graph.CONTROL_TASK): "control",
                          graph.status_name(tables.MONITOR_NODE, graph.PLANT_TRACKING_TASK):
                          "plant"}
+        self._monitor_input = graph.status_name(tables.MONITOR_NODE, graph.MONITOR_INPUT_TASK)
         # per-episode counts, from the cumulative ones in these statuses
         self._counted = {"commands_missed": self._sim, "saturations": self._controller,
                          "reference_missing": self._controller}
@@ -267,6 +269,10 @@ class Recorder:
                 episode = self._record(index, totals)
                 self._run.episodes.append(episode)
                 self._on_episode(episode)
+            if self._spec.monitor_dir is not None:        # drawn now, not while it stops
+                self._wait(lambda: reports_out(self._values(self._monitor_input),
+                                               len(self._reports)),
+                           "the monitor's figures", time.monotonic())
         finally:
             self._retire(self._executor, self._node)
 

@@ -162,6 +162,14 @@ def stop_all(kids: list[Child], while_waiting: Callable[[], None] | None = None)
         child.exit_code = child.process.wait()
 
 
+def reports_out(monitor_input: dict, reports: int) -> bool:
+    """Whether the monitor (its `pidoc_monitor: input` values) has written, or given up,
+    `reports` reports: a figure takes it seconds on a busy machine, so a command waits for
+    them before it stops the monitor, whose stop would otherwise take as long."""
+    return monitor_input.get("reports_written", 0) + \
+        monitor_input.get("reports_unwritten", 0) >= reports
+
+
 def status_values(status) -> dict:
     """A DiagnosticStatus's values, numbers as floats."""
     values = {}

@@ -303,7 +303,10 @@ class PidocMonitor(Node):
                   **{f"trajectories_rejected_{reason}": count
                      for reason, count in sorted(rejected.items())},
                   "trajectories_unpaired_dropped": self._unpaired_dropped,
-                  "windows_waiting": len(self._awaiting_plant), "reports": self.reports}
+                  "windows_waiting": len(self._awaiting_plant), "reports": self.reports,
+                  **({} if self._writer is None else {
+                      "reports_written": self._writer.written,
+                      "reports_unwritten": self._writer.failures})}
         new = self._drops.since_last(values["samples_dropped"], values["truth_dropped"],
                                      values["commands_dropped"],
                                      values["trajectories_rejected"]
@@ -388,7 +391,7 @@ class _ReportWriter:
         if (problem := why_unwritable(directory, "directory")) is not None:
             raise StartupError(f"output_dir {str(directory)!r} cannot be written: {problem}")
         self._directory, self._logger = directory, logger
-        self.failures = 0
+        self.written = self.failures = 0
         self._queue: queue.Queue = queue.Queue(REPORTS_QUEUED_LIMIT)
         self._thread = threading.Thread(target=self._run, name="pidoc-monitor-writer",
                                         daemon=True)
@@ -414,6 +417,7 @@ class _ReportWriter:
         while (item := self._queue.get()) is not None:
             try:
                 self._write(*item)
+                self.written += 1
             except Exception as error:             # a full disk must not stop later reports
                 self.failures += 1
                 self._logger.error(f"{item[0]}: report not written: "
