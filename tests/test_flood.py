@@ -4,62 +4,30 @@ while the samples go in, and every sample is taken.
 The executor takes each sample its reader holds before a timer or a service request that
 came after them, so what a reader may hold untaken (`fastdds.xml`: 100 samples) bounds how
 long a status or a reply waits; with Fast DDS's 5000 they waited 4-7 s on a busy 2-core
-machine. The flood comes from a process of its own (this file, run as a script), so that
-this process only listens and asks.
+machine. The flood comes from a process of its own (`scripts/flood.py --publish`, which also
+measures the flood into a training pidoc), so that this process only listens and asks.
 """
 import os
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph import Listener, count, latest_status, reply, start_node, status_values, stop
-from sensor_msgs.msg import JointState
 
-from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, SAMPLE_QOS
+from pidoc_ros.ros.graph import DIAGNOSTICS_QOS
 
 FLOOD = 10000
+FLOODER = Path(__file__).resolve().parent.parent / "scripts" / "flood.py"
 STATUS = "pidoc: training"
 WAIT_S = 120.0
 # pidoc's status comes every second; the longest a status or a parameter reply may wait in
 # the flood: above what a loaded machine gives (1.3 s), below the stalls of an unbounded
 # reader (4-7 s)
 BOUND_S = 2.5
-
-
-def flood(samples: int) -> None:
-    """Publish `samples` samples on /vdp/charge as fast as flow control lets them go, and
-    wait until pidoc has them all."""
-    import rclpy
-    from rclpy._rclpy_pybind11 import RCLError
-    from rclpy.duration import Duration
-    from rclpy.node import Node
-    from test_faults import sample
-
-    from pidoc_ros.ros.flow import load_profiles
-
-    load_profiles()
-    rclpy.init()
-    node = Node("flood", start_parameter_services=False)
-    publisher = node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
-    deadline = time.monotonic() + WAIT_S
-    while publisher.get_subscription_count() < 1:
-        if time.monotonic() > deadline:
-            sys.exit("pidoc did not subscribe")
-        time.sleep(0.05)
-    for k in range(samples):
-        message = sample(0.01 * k)
-        while True:
-            try:
-                publisher.publish(message)
-                break
-            except RCLError:            # back-pressure (`flow`): pidoc's reader is full
-                pass
-    publisher.wait_for_all_acked(Duration(seconds=WAIT_S))
-    node.destroy_node()
-    rclpy.shutdown()
 
 
 class Arrivals:
@@ -97,7 +65,7 @@ def test_statuses_and_parameters_keep_coming_while_a_flood_goes_in():
         parameters = AsyncParameterClient(listener.node, "pidoc")
         assert parameters.wait_for_services(timeout_sec=WAIT_S)
         listener.wait_for(lambda m: latest_status(m, STATUS), WAIT_S, "pidoc's first status")
-        flooder = subprocess.Popen([sys.executable, __file__, str(FLOOD)],
+        flooder = subprocess.Popen([sys.executable, str(FLOODER), "--publish", str(FLOOD)],
                                    env={**os.environ, "PYTHONUNBUFFERED": "1"})
         replies = []
         deadline = time.monotonic() + WAIT_S
@@ -123,6 +91,3 @@ def test_statuses_and_parameters_keep_coming_while_a_flood_goes_in():
         stop(pidoc)
         listener.close()
 
-
-if __name__ == "__main__":
-    flood(int(sys.argv[1]))
