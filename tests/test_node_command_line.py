@@ -7,6 +7,8 @@ import sys
 import pytest
 from rosgraph import NODES
 
+from pidoc_ros.ros.runner import outside_ros_arguments
+
 COMMANDS = {"vdp_sim": "pidoc-sim", "pidoc": "pidoc-node", "pidoc_monitor": "pidoc-monitor"}
 
 
@@ -120,9 +122,18 @@ def test_the_quoted_word_is_taken():
     assert "off on /vdp/charge -> /vdp/command" in first_line, first_line
 
 
-@pytest.mark.parametrize("node", sorted(NODES))
-@pytest.mark.parametrize("args", [["-p", "window:=500"], ["extra"],
-                                  ["--ros-args", "-p", "seed:=1", "--", "extra"]])
+@pytest.mark.parametrize("args, outside", [
+    (["-p", "window:=500"], ["-p", "window:=500"]), (["extra"], ["extra"]),
+    (["--ros-args", "-p", "seed:=1", "--", "extra"], ["extra"]),
+    (["--ros-args", "-p", "seed:=1", "-r", "__ns:=/a"], [])])
+def test_what_lies_outside_every_ros_args_section_is_found(args, outside):
+    assert outside_ros_arguments(args) == outside
+
+
+@pytest.mark.parametrize("node, args", [
+    ("pidoc", ["-p", "window:=500"]), ("vdp_sim", ["extra"]),
+    ("pidoc_monitor", ["--ros-args", "-p", "seed:=1", "--", "extra"]),
+    ("vdp_controller", ["-p", "law:=off"])])
 def test_arguments_outside_ros_args_are_refused_with_the_usage_line(node, args):
     done = run(node, *args, timeout=30)
     assert done.returncode == 2, done.stdout + done.stderr
