@@ -19,8 +19,8 @@ from .progress import TrainingProgress
 from .text import cell
 
 HEADER = ("| episode | the plant follows | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
-          "reference | effort RMS / max | commands missed | trained on this episode, for the "
-          "next: iterations | loss | train (s) | trajectory rmse_x |")
+          "reference | effort RMS / max, whole episode | commands missed | trained on this "
+          "episode, for the next: iterations | loss | train (s) | trajectory rmse_x |")
 
 
 def episode_row(episode: Episode, amplitude: float) -> str:

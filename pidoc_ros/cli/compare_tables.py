@@ -71,8 +71,8 @@ def _entries(results: dict[str, list[dict]], names: list[str], key: str, lines: 
 
 def control_lines(results: dict[str, list[dict]], names: list[str]) -> list[str]:
     lines = ["| row | episode | RMSE vs Lam sin t / Lam | on the true state / Lam | max abs e "
-             "| RMSE vs own reference | effort RMS, whole episode | effort max | saturations "
-             "| reference missing | commands missed | steps/s |",
+             "| RMSE vs own reference | effort RMS, whole episode | effort max, whole episode "
+             "| saturations | reference missing | commands missed | steps/s |",
              "|---" * 12 + "|"]
     for runs, first, figures in _entries(results, names, "episodes", lines, 12):
         lines.append(
