@@ -2,11 +2,11 @@
 pidoc trains, a reset in the middle of a window. The rest of the graph goes on through each,
 and what comes back resumes its job.
 
-A reader killed with -9 stays matched until DDS notices its participant is gone (Fast DDS's
-lease, about 20 s): its reliable KEEP_ALL writers keep its unacknowledged samples meanwhile,
-and at full speed (real_time_factor 0) that would hold the simulator back. At 2x real time
-(200 samples/s) the writers' histories take that long without blocking, so the kills are
-made on a paced closed loop. pidoc waits for a dead reader of its windows up to its own
+A reader killed with -9 stays matched until DDS notices its participant is gone (the
+package profile's lease, 2 s): its reliable KEEP_ALL writers keep its unacknowledged samples
+meanwhile, and at full speed (real_time_factor 0) that holds the simulator back (lock-step at
+full speed: `test_dead_readers.py`). At 2x real time (200 samples/s) the writers' histories
+take that long without blocking, so the kills here are made on a paced closed loop. pidoc waits for a dead reader of its windows up to its own
 acknowledgement limit (10 s), so some waits below are long: they bound hangs, they are not
 speed checks.
 """
