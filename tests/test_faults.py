@@ -6,9 +6,9 @@ A reader killed with -9 stays matched until DDS notices its participant is gone 
 package profile's lease, 2 s): its reliable KEEP_ALL writers keep its unacknowledged samples
 meanwhile, and at full speed (real_time_factor 0) that holds the simulator back (lock-step at
 full speed: `test_dead_readers.py`). At 2x real time (200 samples/s) the writers' histories
-take that long without blocking, so the kills here are made on a paced closed loop. pidoc waits for a dead reader of its windows up to its own
-acknowledgement limit (10 s), so some waits below are long: they bound hangs, they are not
-speed checks.
+take that long without blocking, so the kills here are made on a paced closed loop. pidoc
+waits for a dead reader of its windows up to its own acknowledgement limit (10 s), so some
+waits below are long: they bound hangs, they are not speed checks.
 """
 import math
 import os
