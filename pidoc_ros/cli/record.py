@@ -16,20 +16,15 @@ taken before the bag is closed, and the messages received and written are counte
 from __future__ import annotations
 
 import functools
-import struct
 import sys
 import time
-from array import array
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy._rclpy_pybind11 import UnknownROSArgsError
 from rclpy.qos import HistoryPolicy
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import (
-    Connection,
     Qos,
     QosDurability,
     QosHistory,
@@ -42,7 +37,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.lifecycle import ExitCode
-from pidoc_ros.online.coverage import missed_stamps, missed_text
+from pidoc_ros.online.recordings import Recorded, Recordings, counts_text
 from pidoc_ros.online.samples import NANO
 from pidoc_ros.ros import graph, tables
 from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
@@ -71,25 +66,6 @@ TAKE_WAITING_S = 2.0                 # longest the stop spends on what the reade
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # the sample streams (vdp/charge, vdp/truth, vdp/command): their stamps tell what was missed
 STREAM_TYPE = "sensor_msgs/msg/JointState"
-
-
-@dataclass
-class Recorded:
-    """One topic in the bag, and its counts."""
-    topic: str
-    connection: Connection
-    received: int = 0
-    written: int = 0
-    subscription: object = None
-    stamps: array | None = None          # a stream's header stamps, ns, as received
-
-
-def header_stamp_ns(data: bytes) -> int:
-    """The stamp of a serialized message whose first field is a std_msgs/Header: CDR puts
-    its sec (int32) and nanosec (uint32) right after the 4-byte encapsulation header, whose
-    second byte says the byte order."""
-    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
-    return sec * NANO + nanosec
 
 
 def bag_qos(profile) -> Qos:
@@ -121,12 +97,6 @@ def definition_problem(publishers) -> str | None:
     return None
 
 
-def counts_text(counts: dict[str, int]) -> str:
-    """"1000 messages: /vdp/charge 1000, ..."; the same words for a recorder and a bag."""
-    listed = ", ".join(f"{topic} {count}" for topic, count in counts.items())
-    return f"{sum(counts.values())} messages" + (f": {listed}" if listed else "")
-
-
 def bag_summary(bag: Path) -> str:
     """What a closed bag's metadata lists, in the recorder's words; or that there is none."""
     try:
@@ -145,10 +115,7 @@ class BagRecorder(GraphNode):
     def __init__(self, bag: Path, topics: list[str]):
         super().__init__()
         self._bag = bag
-        self._wanted = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
-        self._recorded: dict[str, Recorded] = {}
-        self._refused: dict[str, str] = {}                 # topic: why it is not recorded
-        self._last_failure, self._state = "", "recording"
+        self._topics = Recordings([self.resolve_topic_name(t) for t in topics])
         self._failures = Rises()
         self._progress = (time.monotonic(), 0)
         self._status_name = graph.status_name(self.get_fully_qualified_name(), RECORDING_TASK)
@@ -163,21 +130,18 @@ class BagRecorder(GraphNode):
         steady_timer(self, STATUS_PERIOD_S, self._status)
         steady_timer(self, PROGRESS_PERIOD_S, self._report)
         self.get_logger().info(f"recording into {bag} (rosbag2, MCAP): "
-                               f"{', '.join(self._wanted)}, each once it has a publisher")
-
-    def _waiting(self) -> list[str]:
-        return [t for t in self._wanted if t not in self._recorded and t not in self._refused]
+                               f"{', '.join(self._topics.wanted)}, each once it has a publisher")
 
     def _discover(self) -> None:
         """Each wanted topic once another node publishes it (this one's own statuses are not
         a reason to record /diagnostics, and its QoS is no publisher's offer)."""
-        for topic in self._waiting():
+        for topic in self._topics.waiting():
             publishers = [p for p in self.get_publishers_info_by_topic(topic)
                           if (p.node_name, p.node_namespace) != (self.get_name(),
                                                                   self.get_namespace())]
             if publishers:
                 self._start(topic, publishers)
-        if not self._waiting():
+        if not self._topics.waiting():
             self._discovery.cancel()
 
     def _start(self, topic: str, publishers) -> None:
@@ -190,7 +154,7 @@ class BagRecorder(GraphNode):
             except (ImportError, AttributeError, ValueError):
                 problem = f"no Python message class for {type_name} here"
         if problem is not None:
-            self._refused[topic] = problem
+            self._topics.refused[topic] = problem
             self.get_logger().warning(f"not recording {topic}: {problem}")
             return
         qos = matching_qos(self, topic)       # this node's statuses offer the most: no change
@@ -198,76 +162,40 @@ class BagRecorder(GraphNode):
         record = Recorded(topic, self._writer.add_connection(
             topic, type_name, typestore=TYPESTORE,
             offered_qos_profiles=[bag_qos(p.qos_profile) for p in publishers]),
-            stamps=array("q") if type_name == STREAM_TYPE else None)
+            stream=type_name == STREAM_TYPE)
         record.subscription = self.create_subscription(
             msg_type, topic, functools.partial(self._write, record), qos, raw=True)
-        self._recorded[topic] = record
+        self._topics.recorded[topic] = record
         self.get_logger().info(f"recording {topic} ({type_name}; {len(publishers)} publishers "
                                f"offer {qos.reliability.name.lower()}, "
                                f"{qos.durability.name.lower()})")
 
     def _write(self, record: Recorded, data: bytes) -> None:
         """The bytes as they came, stamped with the time received (as rosbag2 does)."""
-        record.received += 1
-        if record.stamps is not None:
-            record.stamps.append(header_stamp_ns(data))
+        record.receive(data)
         try:
             self._writer.write(record.connection, self.get_clock().now().nanoseconds, data)
         except (OSError, WriterError) as error:
-            self._last_failure = f"{record.topic}: {error}"
+            self._topics.last_failure = f"{record.topic}: {error}"
             self.get_logger().error(f"could not write a message of {record.topic}: {error} "
-                                    f"({self._unwritten()} not written so far)",
+                                    f"({self._topics.unwritten()} not written so far)",
                                     throttle_duration_sec=LOG_THROTTLE_S)
             return
         record.written += 1
 
-    def _unwritten(self) -> int:
-        return sum(r.received - r.written for r in self._recorded.values())
-
-    def _written(self) -> dict[str, int]:
-        return {r.topic: r.written for r in self._recorded.values()}
-
-    def _missed(self) -> dict[str, object]:
-        """Per stream, what its stamps say was never received (joined late, or lost)."""
-        found = {}
-        for record in self._recorded.values():
-            if record.stamps is None:
-                continue
-            missed = missed_stamps(np.frombuffer(record.stamps, np.int64))
-            if missed is not None and missed.total:
-                found[record.topic] = missed
-        return found
-
     def _status(self) -> None:
-        """ERROR while messages went unwritten since the last status, WARN while a topic is
-        refused or a stream's stamps say messages were never received, OK otherwise."""
-        unwritten = self._unwritten()
-        missed = self._missed()
-        values = {"state": self._state, "bag": str(self._bag),
-                  "messages_received": sum(r.received for r in self._recorded.values()),
-                  "messages_written": sum(self._written().values()),
-                  "messages_unwritten": unwritten, "last_write_failure": self._last_failure,
-                  "topics_waiting": " ".join(self._waiting()),
-                  **{f"refused {topic}": why for topic, why in self._refused.items()},
-                  **{f"missed {topic}": m.total for topic, m in missed.items()},
-                  **self._written()}
-        level, message = "OK", self._state
-        if self._failures.since_last(unwritten)[0]:
-            level, message = "ERROR", f"{self._state}; messages not written: {self._last_failure}"
-        elif self._refused:
-            level, message = "WARN", f"{self._state}; {len(self._refused)} topics refused"
-        elif missed:
-            level, message = "WARN", (f"{self._state}; never received: "
-                                      + "; ".join(missed_text(t, m) for t, m in missed.items()))
+        values = self._topics.status_values(str(self._bag))
+        level, message = self._topics.level(
+            bool(self._failures.since_last(values["messages_unwritten"])[0]))
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))
 
     def _report(self) -> None:
         then, before = self._progress
-        now, written = time.monotonic(), sum(self._written().values())
+        now, written = time.monotonic(), sum(self._topics.written().values())
         if written != before:
-            self.get_logger().info(f"{counts_text(self._written())} written so far "
+            self.get_logger().info(f"{counts_text(self._topics.written())} written so far "
                                    f"({(written - before) / (now - then):.0f}/s)")
         self._progress = (now, written)
 
@@ -275,7 +203,7 @@ class BagRecorder(GraphNode):
         """What the readers hold when the stop comes: their writers count it as delivered, so
         it would go with this process unless taken now (as rclpy's executors take it)."""
         deadline = time.monotonic() + TAKE_WAITING_S
-        for record in self._recorded.values():
+        for record in self._topics.recorded.values():
             subscription = record.subscription
             while time.monotonic() < deadline:
                 with subscription.handle:
@@ -289,29 +217,17 @@ class BagRecorder(GraphNode):
         counts; the exit code: failed if a message received was not written or the bag could
         not be closed."""
         self._take_waiting()
-        code = ExitCode.OK
         try:
             self._writer.close()
-            self._state = "closed"
+            self._topics.state = "closed"
         except (OSError, WriterError) as error:
-            self._state, self._last_failure = "not closed", f"closing: {error}"
-            code = ExitCode.FAILED
-        unwritten = self._unwritten()
+            self._topics.state, self._topics.last_failure = "not closed", f"closing: {error}"
         self._status()
         flush_status(self.get_logger(), self._diagnostics_pub)
-        missing = [f"{t} ({why})" for t, why in self._refused.items()] + \
-            [f"{t} (no publisher)" for t in self._waiting()]
-        missed = self._missed()
-        line = (f"bag {self._bag} {self._state}: {counts_text(self._written())}; "
-                + (f"{unwritten} received messages NOT written ({self._last_failure})"
-                   if unwritten else "every message received was written")
-                + (f"; not recorded: {', '.join(missing)}" if missing else "")
-                + ("; never received, by their stamps (the recorder joined late, or they were "
-                   "lost): " + "; ".join(missed_text(t, m) for t, m in missed.items())
-                   if missed else ""))
+        level, line = self._topics.last_line(str(self._bag))
         log = self.get_logger()
-        (log.error if unwritten or code else log.warning if missed else log.info)(line)
-        return ExitCode.FAILED if unwritten else code
+        {"ERROR": log.error, "WARN": log.warning, "OK": log.info}[level](line)
+        return ExitCode.FAILED if level == "ERROR" else ExitCode.OK
 
 
 def bag_problem(path: Path) -> str | None:
