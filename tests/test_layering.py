@@ -137,3 +137,25 @@ def test_the_pure_layers_import_without_rclpy(layer_name):
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120, cwd=ROOT)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+NODE_LINES_LIMIT = 150           # a node reads like ros2/examples plus its parameters
+
+
+def node_classes(root: Path) -> dict[str, int]:
+    """Every GraphNode subclass of the project, by module and name: its length in lines."""
+    found = {}
+    for module, path in project_graph(root)[1].items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and any(
+                    ast.unparse(base).split(".")[-1] == "GraphNode" for base in node.bases):
+                found[f"{module}.{node.name}"] = node.end_lineno - node.lineno + 1
+    return found
+
+
+def test_every_node_is_thin():
+    """The logic lives in the pure layers; a node turns messages into arrays and back,
+    holds parameters and schedules work."""
+    nodes = node_classes(ROOT)
+    assert len(nodes) >= 5, nodes
+    assert {name: lines for name, lines in nodes.items() if lines > NODE_LINES_LIMIT} == {}
