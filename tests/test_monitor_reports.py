@@ -2,7 +2,7 @@ import json
 
 import numpy as np
 
-from pidoc_ros.ros.monitor_node import _ReportWriter
+from pidoc_ros.ros.report_writer import ReportWriter
 
 
 class Log:
@@ -21,7 +21,7 @@ def arrays():
 
 def test_reports_appear_whole_and_one_that_fails_is_logged_counted_and_skipped(tmp_path):
     log = Log()
-    writer = _ReportWriter(tmp_path, log)
+    writer = ReportWriter(tmp_path, log)
     (tmp_path / "window_0001.json").mkdir()           # window 1 cannot be written
     for number in range(3):
         writer.submit(f"window {number}", f"window_{number:04d}", {"window": number}, arrays())
@@ -35,6 +35,6 @@ def test_reports_appear_whole_and_one_that_fails_is_logged_counted_and_skipped(t
 
 
 def test_a_writer_with_nothing_failed_closes_ok(tmp_path):
-    writer = _ReportWriter(tmp_path, Log())
+    writer = ReportWriter(tmp_path, Log())
     writer.submit("window 0", "window_0000", {}, arrays())
     assert writer.close()

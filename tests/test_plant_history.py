@@ -1,10 +1,11 @@
 """The monitor's history of one plant stream: in order, bounded, started again at a reset,
-and cut into spans by stamp."""
+and cut into spans by stamp; and of a controller's references: by stamp, nan where none was
+in force, bounded, and started again with a new time base."""
 import math
 
 import numpy as np
 
-from pidoc_ros.online.plant_history import PlantHistory
+from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.samples import Sample
 
 DT = 0.01
@@ -47,3 +48,48 @@ def test_a_reset_of_the_simulator_starts_the_history_again():
         history.take(sample)
     assert history.timeline.restarts == 1
     assert history.oldest == 0.0 and history.latest < 0.2
+
+
+def commands(first: int, count: int, reference=0.5):
+    return [Sample(k * DT, reference, math.nan, math.nan) for k in range(first, first + count)]
+
+
+def test_the_reference_is_found_at_each_samples_stamp_and_nan_where_none_was():
+    history = ReferenceHistory(kept=1000)
+    for command in commands(0, 10) + commands(10, 5, reference=math.nan):
+        assert history.take(command)
+    np.testing.assert_array_equal(history.at([0.0, 9 * DT, 12 * DT, 0.5 * DT]),
+                                  [0.5, 0.5, math.nan, math.nan])       # nan equals nan here
+    assert len(history) == 10 and history.latest == 14 * DT
+    assert (history.received, history.timeline.pending) == (15, 0)
+
+
+def test_commands_with_no_reference_keep_none_but_move_the_latest_stamp():
+    history = ReferenceHistory(kept=1000)
+    for command in commands(0, 3, reference=math.nan):
+        history.take(command)
+    assert len(history) == 0 and history.latest == 2 * DT
+
+
+def test_a_refused_command_is_counted_by_its_reason_and_gives_nothing():
+    history = ReferenceHistory(kept=1000)
+    assert not history.take("not_finite")
+    history.take(Sample(0.0, 0.5, math.nan, math.nan))
+    assert not history.take(Sample(0.0, 0.5, math.nan, math.nan))      # the same stamp again
+    assert history.dropped == {"not_finite": 1, "duplicate_stamp": 1} and history.received == 3
+
+
+def test_the_oldest_references_go_once_the_history_is_full():
+    history = ReferenceHistory(kept=5)
+    for command in commands(0, 8):
+        history.take(command)
+    assert len(history) == 5 and math.isnan(history.at([2 * DT])[0])
+    assert history.at([3 * DT]) == [0.5]
+
+
+def test_a_new_time_base_starts_the_references_again():
+    history = ReferenceHistory(kept=1000)
+    for command in commands(0, 300) + commands(0, 10, reference=-0.5):
+        history.take(command)
+    assert history.timeline.restarts == 1
+    assert len(history) == 10 and history.at([0.0]) == [-0.5] and history.latest == 9 * DT
