@@ -71,6 +71,7 @@ class WindowPairs:
         if len(waiting) > self.limit:          # its other half was lost: bounded, and counted
             waiting.pop(0)
             self.unpaired_dropped += 1
+        # only this one can complete a pair: no earlier one has its other half waiting
         others = self._unpaired[OTHER_HALF[kind]]
         match = next((i for i, (key, _) in enumerate(others) if key == (start, window)), None)
         if match is None:

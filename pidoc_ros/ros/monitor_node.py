@@ -66,7 +66,7 @@ class PidocMonitor(GraphNode):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         output_dir = self.get_parameter("output_dir").value
-        if output_dir and (problem := why_unwritable(Path(output_dir), "directory")):
+        if output_dir and (problem := why_unwritable(Path(output_dir), "directory")) is not None:
             raise StartupError(f"output_dir {str(Path(output_dir))!r} cannot be written: "
                                f"{problem}")
         self._writer = ReportWriter(Path(output_dir), self.get_logger()) if output_dir else None
@@ -134,7 +134,9 @@ class PidocMonitor(GraphNode):
     def _report_ready(self) -> None:
         """Report each pair once the plant's samples (and, with a controller, its commands)
         cover its window, and its truth too once any came: the executor may hand over a
-        trajectory before the last samples of its window, which are still queued."""
+        trajectory before the last samples of its window, which are still queued. A window
+        whose samples never come (no simulator, a restart) is reported after PLANT_WAIT_S
+        with what there is."""
         covered = covered_until(self._plant, self._truth, self._references)
         for pair in self._windows.due(covered, time.monotonic()):
             values = self.values()
