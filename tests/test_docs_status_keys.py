@@ -6,6 +6,7 @@ nodes build their statuses with, fed real windows, runs and counts: no ROS proce
 A row's keys are its backticked names; `<reason>` and `<topic>` stand for any reason or
 topic name, and a topic name (`/vdp/charge`) for any topic's count. Backticked words that
 are values, not keys (`c` or `torch`), are named per status below."""
+import logging
 import math
 import re
 import time
@@ -18,11 +19,17 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.online import training_status
+from pidoc_ros.online.monitor_input import input_values
 from pidoc_ros.online.outbox import Outbox
+from pidoc_ros.online.pairing import Pair, WindowPairs
+from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.recordings import Recorded, Recordings
 from pidoc_ros.online.samples import Sample
+from pidoc_ros.online.trajectories import Trajectory
+from pidoc_ros.online.window_reports import WindowReports
 from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.worker import Ending, Job, TrainingWorker
+from pidoc_ros.ros.report_writer import ReportWriter
 
 GRAPH_MD = Path(__file__).resolve().parent.parent / "docs" / "graph.md"
 PLACEHOLDER = re.compile(r"<(reason|topic)>")
@@ -40,8 +47,18 @@ def status_rows() -> dict[str, str]:
     return rows
 
 
-def documented_keys(status: str, values: set[str] = frozenset()) -> set[str]:
-    keys = set(re.findall(r"`([^`]+)`", status_rows()[status])) - values
+def metric_keys(plant: bool) -> set[str]:
+    """The metrics listed under '## The result format' (the plant-only ones for the plant)."""
+    listed = GRAPH_MD.read_text().split("\nThe metrics (", 1)[1].split("\n\n")[1]
+    common, plant_only = listed.split("\n- plant only:", 1)
+    return set(re.findall(r"`([^`]+)`", common + (plant_only if plant else "")))
+
+
+def documented_keys(status: str, values: set[str] = frozenset(),
+                    also: str | None = None) -> set[str]:
+    """The backticked names of a status's row (and of the row `also`), but `values`."""
+    cells = status_rows()[status] + (status_rows()[also] if also else "")
+    keys = set(re.findall(r"`([^`]+)`", cells)) - values
     assert keys, f"no keys listed for {status!r}"
     return keys
 
@@ -53,10 +70,10 @@ def pattern(key: str) -> re.Pattern:
                                       re.escape(key).replace(r"\<", "<").replace(r"\>", ">")))
 
 
-def check(status: str, carried: list[dict], values: set[str] = frozenset()) -> None:
-    """Each key carried in any of the states `carried` is listed, and each listed key is
+def check(status: str, carried: list[dict], listed: set[str]) -> None:
+    """Each key carried in any of the states `carried` is in `listed`, and each listed key is
     carried in one of them at least."""
-    listed = {key: pattern(key) for key in documented_keys(status, values)}
+    listed = {key: pattern(key) for key in listed}
     keys = set().union(*carried)
     unlisted = sorted(k for k in keys if not any(p.fullmatch(k) for p in listed.values()))
     never = sorted(d for d, p in listed.items() if not any(p.fullmatch(k) for k in keys))
@@ -97,7 +114,7 @@ def test_pidoc_training(outcomes):
     check("pidoc: training",
           [counts, training_status.progress(training.job, 3, 1.5),
            training_status.last_window(training), training_status.last_window(identified)],
-          values={"c", "torch", "identify"})
+          documented_keys("pidoc: training", values={"c", "torch", "identify"}))
 
 
 def test_pidoc_record_recording():
@@ -109,4 +126,44 @@ def test_pidoc_record_recording():
                                                           "<i4").tobytes())
         recordings.recorded[topic] = record
     recordings.refused["/pidoc/model"] = "no definition"
-    check("pidoc_record: recording", [recordings.status_values("bag")])
+    check("pidoc_record: recording", [recordings.status_values("bag")],
+          documented_keys("pidoc_record: recording"))
+
+
+def plant_stream(points=700, dt=0.01, t0=0.0) -> PlantHistory:
+    history = PlantHistory(kept=10_000)
+    for k in range(points):
+        t = t0 + k * dt
+        history.take(Sample(t, 2.0 * math.sin(t), 2.0 * math.cos(t), 0.1))
+    return history
+
+
+def test_pidoc_monitor_reports():
+    t = np.arange(700) * 0.01
+    desired = Trajectory(t, 2.0 * np.stack([np.sin(t), np.cos(t), -np.sin(t)]))
+    report = WindowReports().report(Pair(0.0, 0, desired, desired), plant_stream(),
+                                    plant_stream(), ReferenceHistory(100), 0.1, 0.5)
+    (_, _, control), (_, _, plant) = report.statuses
+    check("pidoc_monitor: control vs desired", [control],
+          documented_keys("pidoc_monitor: control vs desired") | metric_keys(plant=False))
+    check("pidoc_monitor: plant vs desired", [plant],
+          documented_keys("pidoc_monitor: plant vs desired", values={"vdp/truth"},
+                          also="pidoc_monitor: control vs desired")
+          | metric_keys(plant=True))
+
+
+def test_pidoc_monitor_input(tmp_path):
+    plant, truth = plant_stream(), plant_stream()
+    plant.take("not_finite")
+    references = ReferenceHistory(100)
+    references.take("no_joint")
+    windows = WindowPairs(10, 5.0)
+    windows.take("control", 0.0, 0, "no_points", plant, 0.0)
+    writer = ReportWriter(tmp_path, logging.getLogger("test"))
+    try:
+        carried = [input_values(plant, truth, references, windows, 0),
+                   input_values(plant, truth, references, windows, 0, writer)]
+    finally:
+        assert writer.close()
+    check("pidoc_monitor: input", carried,
+          documented_keys("pidoc_monitor: input", values={"output_dir"}))
