@@ -125,7 +125,7 @@ def test_controller_gains_and_law_change_at_run_time(make_node):
     results = controller.set_parameters([Parameter("law", value="pd"),
                                          Parameter("kp", value=9.0)])
     assert all(r.successful for r in results)
-    assert controller._law == "pd" and controller._gains.kp == 9.0
+    assert controller._answers.law == "pd" and controller._answers.gains.kp == 9.0
 
 
 def test_defaults_are_the_benchmark(make_node):

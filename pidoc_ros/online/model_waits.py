@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from .model_choice import PARAMETER, ModelChoice
 from .samples import Sample, Timeline
 
 
@@ -100,3 +101,65 @@ class WindowEnds:
         before = 0 if restarted else self._counted
         self._counted = before + len(taken)
         return every > 0 and self._counted // every > before // every
+
+
+class HeldAnswers:
+    """The answers a controller holds for its `model`: with `wait_for_model` = N > 0 and an
+    estimator as the model's source, the answer to every N-th sample as pidoc counts them
+    waits until an estimate has been accepted since the sample came, or for `timeout`
+    seconds (as `set` last gave them); the answers after it wait behind it."""
+
+    wait_for_model: int
+    timeout: float
+
+    def __init__(self, model: ModelChoice, limit: int):
+        self.model = model
+        self.window_ends, self.waits = WindowEnds(), ModelWaits(limit)
+
+    def set(self, wait_for_model: int, timeout: float) -> None:
+        self.wait_for_model, self.timeout = wait_for_model, timeout
+
+    def __len__(self) -> int:
+        return len(self.waits)
+
+    @property
+    def waiting(self) -> bool:
+        """Whether a held answer waits."""
+        return self.waits.waiting
+
+    @property
+    def _every(self) -> int:
+        return self.wait_for_model if self.model.source != PARAMETER else 0
+
+    def at_once(self, item, sample: Sample) -> bool:
+        """Whether to answer `sample` at once; if not, `item` waits, until `due` hands it
+        back."""
+        hold = self.window_ends.ends_window(sample, self._every)
+        if not hold and not self.waits:
+            return True
+        self.waits.add(item, sample.t, self.model.updates if hold else None)
+        return False
+
+    def due(self, now: float) -> tuple[list, list[tuple[str, str | None]]]:
+        """The items to answer now, in order, and what to log of the holds that began or
+        ended on the way: an info, and a warning or None."""
+        items, holds = self.waits.due(self.model.updates, now,
+                                      self.timeout if self._every else None)
+        return items, [self._notes(hold) for hold in holds]
+
+    def _notes(self, hold: Hold) -> tuple[str, str | None]:
+        model = self.model
+        if hold.held_s is None:
+            return (f"holding the answer to t = {hold.t:.2f} s until a new {model.source} "
+                    "estimate comes"), None
+        estimate = model.estimate
+        by = {"model": f"by window {estimate[1]}'s estimate" if estimate else "by an estimate",
+              "timeout": f"by model_wait_timeout ({self.timeout:g} s)",
+              "off": "as waiting for models is off"}[hold.by]
+        ended = (f"the answer to t = {hold.t:.2f} s released after {hold.held_s:.1f} s {by}; "
+                 f"mu_model {model}")
+        if hold.by != "timeout":
+            return ended, None
+        return ended, (f"no new {model.source} estimate came within model_wait_timeout: "
+                       f"answered t = {hold.t:.2f} s with mu_model {model} "
+                       f"({self.waits.timed_out} timed out in all)")
