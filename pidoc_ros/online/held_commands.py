@@ -14,8 +14,8 @@ Send = Callable[[bytes], bool]
 
 class HeldCommands:
     """Commands not sent yet, in order, at most `limit` (past it the oldest is dropped): one
-    is held while any before it is, while the readers have not matched, or while `send` says
-    it did not go."""
+    is held while any before it is, while the readers have not matched (fewer than the node
+    wants: one left and is coming back), or while `send` says it did not go."""
 
     def __init__(self, limit: int):
         self._queue: deque[bytes] = deque()
