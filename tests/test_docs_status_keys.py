@@ -16,9 +16,15 @@ import numpy as np
 import pytest
 
 from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.control import Gains
 from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.online import training_status
+from pidoc_ros.online.answers import Answers
+from pidoc_ros.online.controller_status import Latencies, status_values
+from pidoc_ros.online.held_commands import HeldCommands
+from pidoc_ros.online.model_choice import ModelChoice
+from pidoc_ros.online.model_waits import HeldAnswers
 from pidoc_ros.online.monitor_input import input_values
 from pidoc_ros.online.outbox import Outbox
 from pidoc_ros.online.pairing import Pair, WindowPairs
@@ -29,6 +35,7 @@ from pidoc_ros.online.trajectories import Trajectory
 from pidoc_ros.online.window_reports import WindowReports
 from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.worker import Ending, Job, TrainingWorker
+from pidoc_ros.ros.flow import PublishFailures
 from pidoc_ros.ros.report_writer import ReportWriter
 
 GRAPH_MD = Path(__file__).resolve().parent.parent / "docs" / "graph.md"
@@ -167,3 +174,19 @@ def test_pidoc_monitor_input(tmp_path):
         assert writer.close()
     check("pidoc_monitor: input", carried,
           documented_keys("pidoc_monitor: input", values={"output_dir"}))
+
+
+def test_vdp_controller_control():
+    answers = Answers()
+    answers.set("pd", "trajectory", 2.0, Gains())
+    answers.follow("no_points")
+    model = ModelChoice("pinn", 1.0, 10.0)
+    held_answers = HeldAnswers(model, limit=10)
+    held_answers.set(0, 1.0)
+    for t in (0.0, 0.01, 0.01):                          # the last: a duplicate stamp
+        sample = answers.take(Sample(t, 1.0, 0.0, math.nan))
+        held_answers.at_once(sample, sample)
+    carried = status_values(answers, model, held_answers, HeldCommands(10), Latencies(10),
+                            PublishFailures(), [], 0.0)
+    check("vdp_controller: control", [carried],
+          documented_keys("vdp_controller: control", values={"no sample has come on /vdp/charge"}))
