@@ -12,7 +12,7 @@ import numpy as np
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.plant import PAPER_DT
 from pidoc_ros.online.samples import NANO
-from sim_node.vdp import VdpStepper
+from sim_node.stepping import Episode, stamp_nanoseconds
 
 
 @dataclass
@@ -25,7 +25,7 @@ class Loop:
 
 
 def stamp_seconds(seconds: float) -> float:
-    total = int(round(seconds * NANO))
+    total = stamp_nanoseconds(seconds)
     return total // NANO + (total % NANO) * 1e-9
 
 
@@ -35,22 +35,18 @@ def lockstep(mu: float, samples: int = 3000, *, noise: float = 0.0, noise_curren
              drift: tuple[int, float] | None = None, dt: float = PAPER_DT) -> Loop:
     """`mu_model(k, loop)`: the controller's model when it answers sample k, given the
     samples 0 .. k so far; `drift` (k, mu): the plant's mu from the step to sample k on."""
-    stepper = VdpStepper(mu, 1.0, 0.0)
-    rng = np.random.default_rng(seed)
+    episode = Episode(mu, 1.0, 0.0, dt, np.random.default_rng(seed))
     loop = Loop(*(np.zeros(samples) for _ in range(5)))
     command = 0.0
     for k in range(samples):
         if drift is not None and k == drift[0]:
-            stepper.mu = drift[1]
-        if k > 0:
-            stepper.advance_to(k * dt, command)
-        x, x_dot = stepper.state
-        measured_x = x * (1.0 + noise * rng.standard_normal()) if noise else x
-        measured_v = x_dot * (1.0 + noise_current * rng.standard_normal()) \
-            if noise_current else x_dot
-        t = stamp_seconds(k * dt)
-        loop.t[k], loop.x[k], loop.x_dot[k], loop.x_true[k] = t, measured_x, measured_v, x
-        loop.effort[k] = command
-        command, _ = control(law, desired_reference(t, amplitude), measured_x, measured_v,
+            episode.stepper.mu = drift[1]
+        sample = episode.sample(command, noise, noise_current)
+        episode.taken()
+        t = stamp_seconds(sample.t)
+        loop.t[k], loop.x[k], loop.x_dot[k], loop.x_true[k] = \
+            t, sample.charge, sample.current, sample.x
+        loop.effort[k] = sample.force
+        command, _ = control(law, desired_reference(t, amplitude), sample.charge, sample.current,
                              Gains(mu_model=mu_model(k, loop)))
     return loop

@@ -4,7 +4,9 @@ never touch ROS, and no module imports itself back through others.
     cli  >  ros  >  online, paper  >  plots  >  core           sim_node  >  ros, online, core
 
 (plots: the figures, which the paper's report and the commands and nodes all draw), and
-every layer may use `pidoc_ros.lifecycle` (exit codes, stop signals), which uses none.
+every layer may use `pidoc_ros.lifecycle` (exit codes, stop signals), which uses none. In
+`sim_node` only the node touches ROS: its stepping, inputs, pacing, outbox and status are
+pure, on core and online alone.
 """
 import ast
 import subprocess
@@ -28,7 +30,11 @@ ALLOWED = {                       # a module under the key may import project mo
     "pidoc_ros": (),
     "sim_node": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", "sim_node", SHARED),
 }
-PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper")
+SIM_PURE = ("sim_node.vdp", "sim_node.pacing", "sim_node.inputs", "sim_node.outbox",
+            "sim_node.stepping", "sim_node.status", "sim_node.lockstep")
+ALLOWED.update({module: ("pidoc_ros.core", "pidoc_ros.online", *SIM_PURE, SHARED)
+                for module in SIM_PURE})
+PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper", *SIM_PURE)
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")
 
 

@@ -72,21 +72,23 @@ def test_a_step_the_integrator_fails_on_is_taken_again_without_its_inputs(sim_in
     step is taken again from the state before it with neither force nor command, counted,
     ERROR on the status, and stepping goes on."""
     sim, sent, _ = sim_in_process
-    assert sim._advance() and sim._advance()
-    real_advance, failures = sim._stepper.advance_to, [RuntimeError("LSODA failed (test)")]
+    stepping = sim._stepping
+    assert stepping.advance() and stepping.advance()
+    stepper = stepping.episode.stepper
+    real_advance, failures = stepper.advance_to, [RuntimeError("LSODA failed (test)")]
 
     def fails_once(t, force=0.0):
         if failures:
             raise failures.pop()
         return real_advance(t, force)
-    sim._stepper.advance_to = fails_once
-    sim._command = 0.5
-    assert not sim._advance()                               # the failed step: nothing sent
-    assert sim._advance()                                   # again, without the command
-    free = VdpStepper(1.0, *sim._initial)                   # the same steps, never forced
-    free.advance_to(sim._dt)
-    _, x, x_dot = free.advance_to(2 * sim._dt)
-    assert tuple(sim._stepper.state) == pytest.approx((x, x_dot), rel=1e-12)
-    assert (sim._integrator_failures, sim._command) == (1, 0.0)
-    assert "LSODA failed (test)" in sim._last_failure
+    stepper.advance_to = fails_once
+    stepping.inputs.command = 0.5
+    assert not stepping.advance()                           # the failed step: nothing sent
+    assert stepping.advance()                               # again, without the command
+    free = VdpStepper(1.0, *stepping.initial)               # the same steps, never forced
+    free.advance_to(stepping.dt)
+    _, x, x_dot = free.advance_to(2 * stepping.dt)
+    assert tuple(stepper.state) == pytest.approx((x, x_dot), rel=1e-12)
+    assert (stepping.inputs.integrator_failures, stepping.inputs.command) == (1, 0.0)
+    assert "LSODA failed (test)" in stepping.inputs.last_failure
     assert sent[-2:] == [("/vdp/truth", 2), ("/vdp/charge", 2)]

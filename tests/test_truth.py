@@ -256,14 +256,15 @@ def test_what_a_full_reader_refuses_holds_the_step_back_and_goes_out_in_order(si
     """Each step's truth goes first, then its sample; a refused one is tried again, and the
     next step waits until both are out: none is lost, none sent twice."""
     sim, sent, refuse = sim_in_process
-    assert sim._advance()
+    stepping = sim._stepping
+    assert stepping.advance()
     refuse += ["/vdp/truth", "/vdp/truth"]
-    assert [sim._advance() for _ in range(3)] == [False, False, True]
+    assert [stepping.advance() for _ in range(3)] == [False, False, True]
     refuse += ["/vdp/charge"]
-    assert [sim._advance() for _ in range(2)] == [False, True]
+    assert [stepping.advance() for _ in range(2)] == [False, True]
     assert sent == [("/vdp/truth", 0), ("/vdp/charge", 0), ("/vdp/truth", 1),
                     ("/vdp/charge", 1), ("/vdp/truth", 2), ("/vdp/charge", 2)]
-    assert (sim.samples_published, sim._truth_held_back, sim._held_back) == (3, 2, 1)
+    assert (stepping.episode.step, stepping.outbox.held_back) == (3, {"truth": 2, "charge": 1})
 
 
 def test_an_episode_gives_the_plant_on_its_truth_and_nan_where_none_came():
