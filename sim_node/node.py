@@ -104,8 +104,8 @@ class VdpSim(GraphNode):
     def _on_command(self, msg: JointStates) -> None:
         inputs = self._stepping.inputs
         command = command_from(msg, inputs.force_limit)
-        if not self._stepping.take_command(command, msg.stamp_nanoseconds) and \
-                isinstance(command, str):
+        self._stepping.take_command(command, msg.stamp_nanoseconds)
+        if isinstance(command, str):
             self.get_logger().warning(f"refusing a command: {command} (effort "
                                       f"{list(msg.effort)}; {inputs.commands_rejected} refused "
                                       "so far)", throttle_duration_sec=LOG_THROTTLE_S)
@@ -117,7 +117,7 @@ class VdpSim(GraphNode):
         if not self._stepping.episode.finished and self._subscribers_ready():
             self._stepping.step_on(SLICE_S)
         if self._stepping.clock_due():
-            self._clock_pub.publish(Clock(clock=self._time_reached()))
+            self._clock_pub.publish(Clock(clock=to_time(self._stepping.episode.latest_s)))
         self._stepping.report_progress()
 
     def _subscribers_ready(self) -> bool:
@@ -131,10 +131,6 @@ class VdpSim(GraphNode):
         self._waiting_for = 0
         self._stepping.pace(self._stepping.pacing.real_time_factor)
         return True
-
-    def _time_reached(self):
-        """The simulated time of the latest sample, as a stamp."""
-        return to_time(self._stepping.episode.latest_s)
 
     def _publish(self, stream: str, values: tuple) -> bool:
         """A step's message on vdp/truth or vdp/charge; False while a full reader refuses it."""
@@ -176,12 +172,13 @@ class VdpSim(GraphNode):
     def _status(self) -> None:
         """Once a second: the plant's status, and /clock again, so that a node that joins
         late or missed the last one (best effort) has the time even when stepping stopped."""
-        self._clock_pub.publish(Clock(clock=self._time_reached()))
+        reached = to_time(self._stepping.episode.latest_s)     # the time of the latest sample
+        self._clock_pub.publish(Clock(clock=reached))
         values = status_values(self._stepping, bool(self._waiting_for), self._publish_failures,
                                self._stop)
         level = status_level(values, self._problems, self._stop)
         self._diagnostics_pub.publish(diagnostic_array(
-            self._time_reached(), [diagnostic_status(self._status_name, *level, values)]))
+            reached, [diagnostic_status(self._status_name, *level, values)]))
 
     def close(self) -> ExitCode:
         """Every sample, then the last status, taken by their readers before the node goes (a
