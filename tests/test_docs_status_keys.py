@@ -37,6 +37,10 @@ from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.worker import Ending, Job, TrainingWorker
 from pidoc_ros.ros.flow import PublishFailures
 from pidoc_ros.ros.report_writer import ReportWriter
+from pidoc_ros.ros.tables import SIM_PARAMETERS
+from sim_node.status import Stop
+from sim_node.status import status_values as sim_status_values
+from sim_node.stepping import Stepping
 
 GRAPH_MD = Path(__file__).resolve().parent.parent / "docs" / "graph.md"
 PLACEHOLDER = re.compile(r"<(reason|topic)>")
@@ -190,3 +194,12 @@ def test_vdp_controller_control():
                             PublishFailures(), [], 0.0)
     check("vdp_controller: control", [carried],
           documented_keys("vdp_controller: control", values={"no sample has come on /vdp/charge"}))
+
+
+def test_vdp_sim_plant():
+    defaults = {setting.name: setting.default for setting in SIM_PARAMETERS}
+    stepping = Stepping({**defaults, "real_time_factor": 0.0, "duration": 0.1},
+                        lambda stream, values: True, lambda event, detail: None)
+    stepping.step_on(1.0)
+    carried = sim_status_values(stepping, False, PublishFailures(), Stop(1, ("/vdp/charge",), 3.0))
+    check("vdp_sim: plant", [carried], documented_keys("vdp_sim: plant"))
