@@ -11,8 +11,8 @@ import numpy as np
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.plant import PAPER_DT
-from pidoc_ros.online.samples import NANO
-from sim_node.stepping import Episode, stamp_nanoseconds
+from pidoc_ros.online.samples import NANO, to_nanoseconds
+from sim_node.stepping import Episode
 
 
 @dataclass
@@ -25,7 +25,7 @@ class Loop:
 
 
 def stamp_seconds(seconds: float) -> float:
-    total = stamp_nanoseconds(seconds)
+    total = to_nanoseconds(seconds)
     return total // NANO + (total % NANO) * 1e-9
 
 

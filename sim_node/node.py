@@ -29,9 +29,10 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.wire import JointStates
 from pidoc_ros.ros import graph, tables
-from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
 from pidoc_ros.ros.graph_node import GraphNode
 from pidoc_ros.ros.messages import (

@@ -14,18 +14,13 @@ from typing import NamedTuple
 import numpy as np
 
 from pidoc_ros.core.plant import add_relative_noise
-from pidoc_ros.online.samples import NANO
+from pidoc_ros.online.samples import to_nanoseconds
 from sim_node.inputs import Inputs
 from sim_node.outbox import Outbox
 from sim_node.pacing import Pacing
 from sim_node.vdp import VdpStepper
 
 REPORT_PERIOD_S = 5.0       # wall seconds between the reports of the stepping rate
-
-
-def stamp_nanoseconds(seconds: float) -> int:
-    """A simulated time as the integer nanoseconds of its stamp, what commands are matched by."""
-    return int(round(seconds * NANO))
 
 
 def measured(x: float, x_dot: float, noise: float, noise_current: float,
@@ -133,7 +128,7 @@ class Stepping:
 
     def latest_ns(self) -> int | None:
         """The latest sample's stamp (None before the first)."""
-        return stamp_nanoseconds(self.episode.latest_s) if self.episode.step else None
+        return to_nanoseconds(self.episode.latest_s) if self.episode.step else None
 
     def clock_due(self) -> bool:
         """Whether a step was taken since /clock last carried the time reached."""

@@ -23,10 +23,10 @@ from pidoc_ros.online import training_status
 from pidoc_ros.online.answers import Answers
 from pidoc_ros.online.controller_status import Latencies, status_values
 from pidoc_ros.online.held_commands import HeldCommands
+from pidoc_ros.online.latched_outbox import LatchedOutbox
 from pidoc_ros.online.model_choice import ModelChoice
 from pidoc_ros.online.model_waits import HeldAnswers
 from pidoc_ros.online.monitor_input import input_values
-from pidoc_ros.online.outbox import Outbox
 from pidoc_ros.online.pairing import Pair, WindowPairs
 from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.recordings import Recorded, Recordings
@@ -119,7 +119,7 @@ def test_pidoc_training(outcomes):
     for k in range(60):
         windower.add(Sample(k * 0.01, 1.0, 0.0, math.nan))
     windower.drop("not_finite")
-    counts = training_status.counts(windower, Outbox(), 0,
+    counts = training_status.counts(windower, LatchedOutbox(), 0,
                                     {Ending.FAILED: 0, Ending.CANCELLED: 0}, True)
     training, identified = outcomes
     check("pidoc: training",

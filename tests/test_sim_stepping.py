@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from pidoc_ros.core.plant import add_relative_noise
-from pidoc_ros.ros.diagnostics import Rises
+from pidoc_ros.online.rises import Rises
+from pidoc_ros.online.samples import to_nanoseconds
 from pidoc_ros.ros.flow import PublishFailures
 from sim_node.inputs import Inputs
 from sim_node.outbox import Outbox
 from sim_node.pacing import Pacing
 from sim_node.status import Stop, status_level, status_values
-from sim_node.stepping import Episode, Stepping, stamp_nanoseconds
+from sim_node.stepping import Episode, Stepping
 
 VALUES = {"mu": 1.0, "x0": 1.0, "v0": 0.0, "dt": 0.25, "real_time_factor": 0.0,
           "duration": 0.0, "noise": 0.0, "noise_current": 0.0, "seed": 0,
@@ -178,7 +179,7 @@ def test_the_samples_are_the_batch_runs_draws_the_charges_first():
         both.taken()
         assert sample.charge == sample.x * (1.0 + 0.05 * draws[2 * k])
         assert sample.current == sample.x_dot * (1.0 + 0.02 * draws[2 * k + 1])
-    assert stamp_nanoseconds(both.latest_s) == 20_000_000
+    assert to_nanoseconds(both.latest_s) == 20_000_000
 
 
 def test_the_status_level_errors_warns_and_settles():

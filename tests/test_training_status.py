@@ -9,7 +9,7 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import Estimate
 from pidoc_ros.core.training import TrainResult
 from pidoc_ros.online import training_status as status
-from pidoc_ros.online.outbox import Outbox
+from pidoc_ros.online.latched_outbox import LatchedOutbox
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.worker import Ending, Job, Outcome
@@ -35,7 +35,7 @@ def test_counts_come_from_the_windower_the_outbox_and_the_runs():
     for k in range(4):
         windower.add(Sample(k * 0.01, 1.0, 0.0, math.nan))
     windower.drop("not_finite")
-    outbox = Outbox(limit=1)
+    outbox = LatchedOutbox(limit=1)
     outbox.add("w0")
     outbox.add("w1")
     values = status.counts(windower, outbox, 2, {Ending.FAILED: 1, Ending.CANCELLED: 4}, True)
@@ -46,7 +46,8 @@ def test_counts_come_from_the_windower_the_outbox_and_the_runs():
         "samples_accepted": 4, "samples_missing": 0, "samples_pending": 0,
         "samples_dropped": 1, "dropped_not_finite": 1, "buffer_restarts": 0}
     assert status.rising_counts(values) == (1, 0, 2)
-    assert status.counts(Windower(3, 3), Outbox(), 0, NOT_TRAINED, False)["state"] == "buffering"
+    idle = status.counts(Windower(3, 3), LatchedOutbox(), 0, NOT_TRAINED, False)
+    assert idle["state"] == "buffering"
 
 
 def test_the_last_window_carries_its_span_spacing_result_and_estimates():

@@ -38,9 +38,10 @@ from rosbags.typesys import Stores, get_typestore
 from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.online.recordings import Recorded, Recordings, counts_text
+from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import NANO
 from pidoc_ros.ros import graph, tables
-from pidoc_ros.ros.diagnostics import Rises, diagnostic_array, diagnostic_status
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.flow import flush_status
 from pidoc_ros.ros.graph_node import GraphNode
 from pidoc_ros.ros.runner import StartupError, run_node, steady_timer

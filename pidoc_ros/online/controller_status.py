@@ -77,7 +77,7 @@ def status_level(values: dict, rises: Callable[..., tuple],
     """WARN while no sample has come (on the topic `no_sample_on`), and while samples were
     dropped or had no reference, trajectories or models were refused, or a wait for a model
     timed out since the last status (the values count them since the start; `rises` gives
-    how much counts rose since it last saw them, `diagnostics.Rises`); OK otherwise."""
+    how much counts rose since it last saw them, `online.rises.Rises`); OK otherwise."""
     troubles = [f"{what}: {rise}" for what, rise in
                 zip(RECENT_TROUBLE.values(), rises(*(values[key] for key in RECENT_TROUBLE)))
                 if rise]

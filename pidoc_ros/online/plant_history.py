@@ -10,7 +10,7 @@ from collections import Counter
 
 import numpy as np
 
-from .samples import NANO, Sample, Timeline
+from .samples import Sample, Timeline, to_nanoseconds
 
 
 class _Stream:
@@ -96,15 +96,11 @@ class ReferenceHistory(_Stream):
         for answer in commands:
             self.latest = answer.t
             if math.isfinite(answer.x):
-                self._by_stamp[_nanoseconds(answer.t)] = answer.x
+                self._by_stamp[to_nanoseconds(answer.t)] = answer.x
         while len(self._by_stamp) > self.kept:          # oldest first: insertion order
             del self._by_stamp[next(iter(self._by_stamp))]
         return bool(commands)
 
     def at(self, times) -> list[float]:
         """The reference in force at each of the samples' times; nan where none was."""
-        return [self._by_stamp.get(_nanoseconds(t), math.nan) for t in times]
-
-
-def _nanoseconds(t: float) -> int:
-    return int(round(t * NANO))
+        return [self._by_stamp.get(to_nanoseconds(t), math.nan) for t in times]

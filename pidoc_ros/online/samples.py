@@ -13,6 +13,11 @@ from collections import Counter
 from dataclasses import dataclass
 
 NANO = 1_000_000_000
+
+
+def to_nanoseconds(seconds: float) -> int:
+    """A time in seconds as the integer nanoseconds of its stamp, what stamps are matched by."""
+    return int(round(seconds * NANO))
 CONFIRM_SAMPLES = 5      # samples that must agree on a jump (a gap, a new time base) before it
                          # is believed
 JUMP_SPACINGS = 100      # a jump ahead believed up to this many spacings is a gap; beyond, a

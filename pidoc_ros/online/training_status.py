@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from .outbox import WAITING_LIMIT, Outbox
+from .latched_outbox import WAITING_LIMIT, LatchedOutbox
 from .windowing import Windower
 from .worker import Ending, Job, Outcome
 
@@ -20,7 +20,7 @@ def span(outcome: Outcome) -> str:
     return f"window {window.index} [t {window.t[0]:.2f}-{window.t[-1]:.2f} s]"
 
 
-def counts(windower: Windower, outbox: Outbox, skipped: int, not_trained: dict[Ending, int],
+def counts(windower: Windower, outbox: LatchedOutbox, skipped: int, not_trained: dict[Ending, int],
            training: bool) -> dict:
     dropped = windower.dropped
     return {

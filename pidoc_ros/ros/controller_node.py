@@ -38,10 +38,11 @@ from pidoc_ros.online.controller_status import Latencies, status_level, status_v
 from pidoc_ros.online.held_commands import HeldCommands
 from pidoc_ros.online.model_choice import ModelChoice
 from pidoc_ros.online.model_waits import HeldAnswers
+from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.wire import JointStates
 
 from . import graph, tables
-from .diagnostics import Rises, diagnostic_array, diagnostic_status
+from .diagnostics import diagnostic_array, diagnostic_status
 from .flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
 from .graph_node import GraphNode
 from .messages import (

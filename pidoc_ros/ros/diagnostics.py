@@ -23,20 +23,6 @@ def diagnostic_array(stamp: Time, statuses: list[DiagnosticStatus]) -> Diagnosti
     return array
 
 
-class Rises:
-    """How much each count rose since the last status: a level warns of what is new, and
-    settles once it stops happening."""
-
-    def __init__(self):
-        self._last: tuple = ()
-
-    def since_last(self, *counts) -> tuple:
-        rises = tuple(now - then for now, then in
-                      zip(counts, self._last or (0,) * len(counts)))
-        self._last = counts
-        return rises
-
-
 def _format(value) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"

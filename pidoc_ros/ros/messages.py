@@ -18,16 +18,12 @@ from pidoc_ros.online.samples import (
     read_command,
     read_reference,
     read_sample,
+    to_nanoseconds,
 )
 from pidoc_ros.online.trajectories import Trajectory, read_trajectory
 from pidoc_ros.online.wire import JointStates, decode_joint_state, encode_joint_state
 
 from .graph import JOINT, MODEL_ESTIMATES, WINDOW_FRAME_PREFIX
-
-
-def to_nanoseconds(seconds: float) -> int:
-    """A time in seconds as the integer nanoseconds of its stamp."""
-    return int(round(seconds * NANO))
 
 
 def stamp_parts(seconds: float) -> tuple[int, int]:

@@ -25,12 +25,13 @@ from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.online.monitor_input import drops, input_level, input_values
 from pidoc_ros.online.pairing import WindowPairs, covered_until
 from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import PENDING
 from pidoc_ros.online.window_reports import WindowReports
 from pidoc_ros.online.wire import JointStates
 
 from . import graph, tables
-from .diagnostics import Rises, diagnostic_array, diagnostic_status
+from .diagnostics import diagnostic_array, diagnostic_status
 from .flow import flush_status
 from .graph_node import GraphNode
 from .messages import (

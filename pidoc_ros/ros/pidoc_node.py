@@ -23,14 +23,15 @@ from pidoc_ros.core.desired import desired_trajectory
 from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.online import training_status as status
-from pidoc_ros.online.outbox import ACK_WAIT_S, Outbox
+from pidoc_ros.online.latched_outbox import ACK_WAIT_S, LatchedOutbox
+from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import PENDING
 from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.wire import JointStates
 from pidoc_ros.online.worker import Ending, Job, Outcome, TrainingWorker
 
 from . import graph, tables
-from .diagnostics import Rises, diagnostic_array, diagnostic_status
+from .diagnostics import diagnostic_array, diagnostic_status
 from .flow import flush_status
 from .graph_node import GraphNode
 from .messages import model_msg, sample_from, subscribe_joint_states, trajectory_msg
@@ -92,7 +93,7 @@ class PidocNode(GraphNode):
         self._windower = Windower(values["window"], values["hop"])
         self._sample_bound = values["sample_bound"]
         self._worker = TrainingWorker()
-        self._outbox = Outbox()
+        self._outbox = LatchedOutbox()
         self._last = None               # the latest Outcome reported: published, or failed
         self._not_trained = {Ending.FAILED: 0, Ending.CANCELLED: 0}
         self._filled_at = -math.inf     # when the last window filled (time.monotonic())
@@ -144,7 +145,7 @@ class PidocNode(GraphNode):
 
     def _collect(self) -> None:
         """Take finished runs from the worker; publish the next trained window when the
-        outbox lets it go (`online.outbox`)."""
+        outbox lets it go (`online.latched_outbox`)."""
         while not self._worker.outcomes.empty():
             self._take(self._worker.outcomes.get_nowait())
         if self._outbox and self._readers_matched():

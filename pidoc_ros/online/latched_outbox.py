@@ -22,7 +22,7 @@ class Due:
     over: object | None         # the last one out, where a reader has not taken it yet
 
 
-class Outbox:
+class LatchedOutbox:
     def __init__(self, limit: int = WAITING_LIMIT, ack_wait_s: float = ACK_WAIT_S):
         self._limit, self._ack_wait_s = limit, ack_wait_s
         self._waiting: deque = deque()

@@ -1,11 +1,11 @@
-"""The order in which trained windows go out on latched topics (`online.outbox`)."""
+"""The order in which trained windows go out on latched topics (`online.latched_outbox`)."""
 import math
 
-from pidoc_ros.online.outbox import Outbox
+from pidoc_ros.online.latched_outbox import LatchedOutbox
 
 
 def test_windows_wait_in_order_and_the_oldest_goes_past_the_limit():
-    outbox = Outbox(limit=2)
+    outbox = LatchedOutbox(limit=2)
     assert outbox.add("w0") is None and outbox.add("w1") is None
     assert outbox.add("w2") == "w0"
     assert (len(outbox), outbox.dropped) == (2, 1)
@@ -16,7 +16,7 @@ def test_windows_wait_in_order_and_the_oldest_goes_past_the_limit():
 
 
 def test_the_first_window_goes_at_once():
-    outbox = Outbox()
+    outbox = LatchedOutbox()
     assert outbox.published_at == -math.inf
     outbox.add("w0")
     due = outbox.take(False, 5.0)
@@ -25,7 +25,7 @@ def test_the_first_window_goes_at_once():
 
 
 def test_the_next_waits_for_the_readers_then_goes_over_them_after_the_ack_wait():
-    outbox = Outbox(ack_wait_s=10.0)
+    outbox = LatchedOutbox(ack_wait_s=10.0)
     outbox.add("w0")
     outbox.take(True, 100.0)
     outbox.add("w1")
@@ -37,7 +37,7 @@ def test_the_next_waits_for_the_readers_then_goes_over_them_after_the_ack_wait()
 
 
 def test_acknowledged_the_next_goes_at_once():
-    outbox = Outbox(ack_wait_s=10.0)
+    outbox = LatchedOutbox(ack_wait_s=10.0)
     outbox.add("w0")
     outbox.take(True, 100.0)
     outbox.add("w1")
