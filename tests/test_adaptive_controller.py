@@ -43,7 +43,7 @@ LAW = "feedback_linearization"
 
 
 def estimate(mu: float) -> Estimate:
-    return Estimate(mu, 0.01, 0.1)
+    return Estimate(mu, 0.01, 0.1, "solved")
 
 
 class Controller:
@@ -145,14 +145,15 @@ class Controller:
         assert all(self.answered(t) is None for t in times), "an answer came while held"
         return status
 
-    def publish_model(self, estimates: dict, edit=None) -> int:
-        """A pidoc/model message for the next window; `edit` changes it before it goes.
-        Returns once the controller's reader has it (acknowledged)."""
-        window = self.windows
-        self.windows += 1
+    def publish_model(self, estimates: dict, edit=None, pending=(), again=False) -> int:
+        """A pidoc/model message for the next window (`again`: the last one again, as pidoc
+        sends a window once more when more estimators have finished); `edit` changes it
+        before it goes. Returns once the controller's reader has it (acknowledged)."""
+        self.windows += not again
+        window = self.windows - 1
         t = np.arange(10) * DT + window
         msg = model_msg(status_name("pidoc", MODEL_TASK), window, t, "charge_and_current",
-                        estimates)
+                        estimates, pending)
         if edit is not None:
             edit(msg)
         self.models.publish(msg)
@@ -198,7 +199,6 @@ REFUSED = [
     ({"pinn": estimate(math.nan), "least_squares": estimate(math.nan)}, None, "not_finite"),
     ({"pinn": estimate(-1.0), "least_squares": estimate(-1.0)}, None, "negative"),
     ({"pinn": estimate(1e6), "least_squares": estimate(1e6)}, None, "beyond_limit"),
-    ({"least_squares": None}, None, "no_estimate"),
     ({"pinn": estimate(1.5), "least_squares": estimate(1.2)}, not_a_number, "not_a_number"),
 ]
 
@@ -253,6 +253,26 @@ def test_the_controller_follows_the_estimates_of_its_source_and_refuses_impossib
     assert f"mu_model 1 -> 1.5 (pinn, window {window})" in output
     assert "refused the pinn estimate 'nan' of window 1: not_finite" in output
     assert "not in use while mu_source = pinn" in output
+
+
+def test_a_baseline_fed_controller_takes_its_window_before_the_network_and_once():
+    ctl = Controller("/baseline", mu_source="output_error", wait_for_model=1)
+    try:
+        ctl.publish_sample()                    # held: its window's model has not come
+        window = ctl.publish_model({"output_error": estimate(1.5)}, pending=("pinn",))
+        taken = status_values(ctl.status_where(lambda s: s["model_updates"] == "1",
+                                               "the output-error estimate taken"))
+        assert (taken["mu_model"], taken["model_window"]) == ("1.5", str(window))
+        assert taken["waiting_for_model"] == "false"
+        # the network's estimate of the same window, with the output error's again
+        ctl.publish_model({"pinn": estimate(1.4), "output_error": estimate(1.5)}, again=True)
+        ctl.publish_model({"pinn": estimate(1.3), "output_error": estimate(1.6)})
+        later = status_values(ctl.status_where(lambda s: s["model_window"] == str(window + 1),
+                                               "the next window's estimate"))
+        assert (later["mu_model"], later["model_updates"], later["model_rejected"]) == \
+            ("1.6", "2", "0")
+    finally:
+        ctl.stop()
 
 
 def test_with_mu_source_parameter_the_models_change_nothing():

@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from pidoc_ros.core.files import from_json
 
 SMALL_IDENTIFY = ["--layers", "2", "--neurons", "16", "--max-iter", "400"]
@@ -32,10 +34,12 @@ def test_the_adaptive_demo_takes_each_windows_estimate(tmp_path):
     assert summary["outcome"] == "done" and set(summary["exit_codes"].values()) == {0}
     windows = summary["windows"]
     assert [w["window"] for w in windows] == [0, 1, 2]
-    # mu_model until the first estimate, then the estimate of the window before
+    # mu_model until the first estimate, then the estimate of the window before, as the
+    # controller's status said (to 6 digits) when it took it
     assert windows[0]["mu_model_in_force"] == 1.0
     for before, after in zip(windows, windows[1:]):
-        assert after["mu_model_in_force"] == before["model"]["mu_pinn"]
+        assert after["mu_model_in_force"] == pytest.approx(before["model"]["mu_pinn"],
+                                                           abs=5e-6)
     for w in windows:
         assert abs(w["model"]["mu_least_squares"] - PLANT_MU) / PLANT_MU < 0.01, w
         assert abs(w["model"]["mu_pinn"] - PLANT_MU) / PLANT_MU < 0.05, w

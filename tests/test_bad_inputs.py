@@ -586,7 +586,8 @@ STARTUP_CASES = [pytest.param(node, args, yaml, expected, id=id) for
     ("controller_wait_for_readers_zero", "vdp_controller", ["-p", "wait_for_readers:=0"],
      None, "Parameter wait_for_readers out of range"),
     ("controller_mu_source_unknown", "vdp_controller", ["-p", "mu_source:=kalman"], None,
-     "mu_source: must be one of parameter, pinn, least_squares (got 'kalman')"),
+     "mu_source: must be one of parameter, pinn, least_squares, weak_form, output_error "
+     "(got 'kalman')"),
     ("controller_model_mu_limit_zero", "vdp_controller", ["-p", "model_mu_limit:=0.0"], None,
      "model_mu_limit: must be a finite number > 0 (got 0.0)"),
     ("params_file_window_a_double", "pidoc", [], "pidoc:\n  ros__parameters:\n"

@@ -17,13 +17,14 @@ import pytest
 
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.control import Gains
-from pidoc_ros.core.identification import IdentifySettings
+from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.online import training_status
 from pidoc_ros.online.answers import Answers
 from pidoc_ros.online.controller_status import Latencies, status_values
 from pidoc_ros.online.held_commands import HeldCommands
 from pidoc_ros.online.latched_outbox import LatchedOutbox
+from pidoc_ros.online.model_board import ModelBoard
 from pidoc_ros.online.model_choice import ModelChoice
 from pidoc_ros.online.model_waits import HeldAnswers
 from pidoc_ros.online.monitor_input import input_values
@@ -122,9 +123,12 @@ def test_pidoc_training(outcomes):
     counts = training_status.counts(windower, LatchedOutbox(), 0,
                                     {Ending.FAILED: 0, Ending.CANCELLED: 0}, True)
     training, identified = outcomes
+    board = ModelBoard()
+    board.add(1, identified.estimates, ESTIMATORS)
     check("pidoc: training",
           [counts, training_status.progress(training.job, 3, 1.5),
-           training_status.last_window(training), training_status.last_window(identified)],
+           training_status.last_window(training), training_status.last_window(identified),
+           training_status.identification(board, 0, windower.without_effort)],
           documented_keys("pidoc: training", values={"c", "torch", "identify"}))
 
 

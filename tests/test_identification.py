@@ -9,7 +9,11 @@ from scipy.integrate import odeint
 from test_network import autograd_derivatives
 
 from pidoc_ros.core.config import PidocConfig
-from pidoc_ros.core.identification import forcing_at_samples, least_squares_mu
+from pidoc_ros.core.identification import (
+    correlated_sum_spread,
+    forcing_at_samples,
+    least_squares_mu,
+)
 from pidoc_ros.core.inverse import IdentifyFit
 from pidoc_ros.core.plant import simulate, vdp_rhs
 from pidoc_ros.core.training import TrainingDiverged, train
@@ -92,9 +96,9 @@ SMALL_FIT = PidocConfig(layers=2, neurons=16, dtype="float64", max_iter=600, thr
 
 def test_the_network_identifies_mu_offline_on_clean_forced_data():
     t, x, v, effort = forced_window(n=500)
-    fit = IdentifyFit(SMALL_FIT, t, x, v, effort, mu_initial=1.0)
+    fit = IdentifyFit(SMALL_FIT.replace(max_iter=1500), t, x, v, effort, mu_initial=1.0)
     result = train(fit)
-    estimate = fit.estimate(result.theta)
+    estimate = fit.estimate(result)
     assert abs(estimate.mu - MU) / MU <= 0.005, (estimate, result.stop_reason)
     assert estimate.residual_rms < 0.05
 
@@ -103,7 +107,7 @@ def test_a_free_window_is_identified_too():
     """u = 0: the free plant's own oscillation excites (1 - x^2) x' enough."""
     t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 500))
     fit = IdentifyFit(SMALL_FIT, t, x, v, np.zeros_like(t), mu_initial=1.0)
-    estimate = fit.estimate(train(fit).theta)
+    estimate = fit.estimate(train(fit))
     assert abs(estimate.mu - MU) / MU <= 0.005, estimate
     t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 1000))
     # the relaxation oscillation's sharp turns bias the filters' cubics: 0.6% at 51 samples
@@ -138,7 +142,7 @@ def test_least_squares_is_exact_on_a_closed_form_trajectory(identify_from, toler
     np.testing.assert_allclose(forcing_at_samples(effort)[:-1], u[:-1], atol=1e-9)
     estimate = least_squares_mu(t, x, x_dot, effort, identify_from, savgol_window=21)
     assert estimate.mu == pytest.approx(MU, rel=tolerance)
-    assert estimate.standard_error < tolerance
+    assert estimate.standard_error < 2 * tolerance
     assert estimate.residual_rms < 20 * tolerance
 
 
@@ -159,8 +163,20 @@ def test_least_squares_is_the_normal_equation():
     assert estimate.mu == pytest.approx(expected, rel=1e-9)
     residual = y[inner] - expected * phi[inner]
     assert estimate.standard_error == pytest.approx(
-        math.sqrt(residual @ residual / (residual.size - 1) / (phi[inner] @ phi[inner])),
-        rel=1e-9)
+        correlated_sum_spread(phi[inner] * residual, 21) / (phi[inner] @ phi[inner]), rel=1e-9)
+
+
+def test_the_correlated_spread_is_the_newey_west_double_sum():
+    """sum_k sum_l w(|k - l|) z_k z_l with Bartlett weights w(j) = 1 - j / (L + 1) for
+    j <= L, over the centred terms; with no lags, the independent terms' own spread."""
+    z = np.random.default_rng(3).normal(size=40)
+    centred = z - z.mean()
+    lags = 5
+    lag = np.abs(np.subtract.outer(np.arange(40), np.arange(40)))
+    weights = np.where(lag <= lags, 1.0 - lag / (lags + 1), 0.0)
+    assert correlated_sum_spread(z, lags) == pytest.approx(
+        math.sqrt(centred @ weights @ centred), rel=1e-12)
+    assert correlated_sum_spread(z, 0) == pytest.approx(math.sqrt(centred @ centred), rel=1e-12)
 
 
 @pytest.mark.parametrize("bad, message", [

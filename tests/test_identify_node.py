@@ -29,35 +29,56 @@ def listener():
         yield node
 
 
-def test_each_window_is_identified_by_both_estimators(listener):
+def complete(messages) -> list:
+    """The pidoc/model messages with every estimator in (the last of each window)."""
+    return [m for m in messages["/pidoc/model"] if model_values(m)["estimators_pending"] == ""]
+
+
+def test_each_window_goes_out_by_the_baselines_first_then_whole_with_the_network(listener):
     processes = {"pidoc": start_node("pidoc", wait_for_readers=1, **IDENTIFY)}
     processes["vdp_sim"] = start_node("vdp_sim", mu=MU, real_time_factor=0.0, dt=DT,
                                       duration=(2 * WINDOW - 1) * DT, wait_for_subscribers=1)
     try:
-        messages = listener.wait_for(lambda m: len(m["/pidoc/model"]) >= 2, 120,
+        messages = listener.wait_for(lambda m: len(complete(m)) >= 2, 120,
                                      "two identified windows")
-        for number, msg in enumerate(messages["/pidoc/model"][:2]):
+        for number, msg in enumerate(complete(messages)[:2]):
             values = model_values(msg)
             assert msg.header.frame_id == f"window_{number}"
             assert seconds(msg.header.stamp) == pytest.approx(number * WINDOW * DT, abs=1e-9)
             assert values["identify_from"] == "charge_and_current"
             assert int(values["samples"]) == WINDOW
-            # the free plant from (1, 0), clean: least squares is near exact; the small
-            # network of this test less so, but it has found the plant
+            # the free plant from (1, 0), clean: the textbook estimators are near exact (output
+            # error to the simulator's own integration error); the small network of this test
+            # less so, but it has found the plant
             assert abs(float(values["mu_least_squares"]) - MU) / MU < 0.01, values
+            assert abs(float(values["mu_weak_form"]) - MU) / MU < 1e-4, values
+            assert abs(float(values["mu_output_error"]) - MU) / MU < 1e-4, values
             assert abs(float(values["mu_pinn"]) - MU) / MU < 0.1, values
-            assert float(values["mu_least_squares_standard_error"]) > 0
+            for name in ("least_squares", "weak_form", "output_error"):
+                assert float(values[f"mu_{name}_standard_error"]) > 0, name
+                assert values[f"mu_{name}_stop_reason"], name
             assert math.isfinite(float(values["mu_pinn_residual_rms"]))
+            assert values["mu_pinn_stop_reason"]
+            # the same window went out before, without the network, which was still training
+            first = next(m for m in messages["/pidoc/model"] if m.header.frame_id ==
+                         msg.header.frame_id)
+            early = model_values(first)
+            assert early["estimators_pending"] == "pinn" and "mu_pinn" not in early
+            assert early["mu_output_error"] == values["mu_output_error"]
+        final = model_values(complete(messages)[1])
+
+        def carries_the_last_window(s: dict) -> bool:
+            return s.get("windows_published") == "2" and all(
+                s.get(key) == format(float(final[value]), ".6g")
+                for key, value in [("mu_estimate", "mu_pinn"),
+                                   *((f"mu_estimate_{name}", f"mu_{name}")
+                                     for name in ("least_squares", "weak_form",
+                                                  "output_error"))])
         last = listener.wait_for(
-            lambda m: any(s.get("windows_published") == "2" and "mu_estimate" in s
-                          for s in statuses(m, "pidoc: training")), 30,
-            "the status with both windows")
-        status = [s for s in statuses(last, "pidoc: training")
-                  if s.get("windows_published") == "2"][-1]
-        final = model_values(messages["/pidoc/model"][1])
-        assert float(status["mu_estimate"]) == pytest.approx(float(final["mu_pinn"]), rel=1e-5)
-        assert float(status["mu_estimate_least_squares"]) == pytest.approx(
-            float(final["mu_least_squares"]), rel=1e-5)
+            lambda m: any(carries_the_last_window(s) for s in statuses(m, "pidoc: training")),
+            30, "the status with both windows' estimates")
+        status = next(s for s in statuses(last, "pidoc: training") if carries_the_last_window(s))
+        assert status["samples_without_effort"] == "0"
     finally:
         stop_cleanly(processes)
 
@@ -84,9 +105,13 @@ def test_a_diverging_window_publishes_nothing_and_the_next_is_identified(listene
                 listener.wait_for(lambda m: any(s.get("windows_failed") == "1"
                                                 for s in statuses(m, "pidoc: training")),
                                   60, "the diverged window to be counted")
-        messages = listener.wait_for(lambda m: len(m["/pidoc/model"]) >= 1, 60,
+        messages = listener.wait_for(lambda m: len(complete(m)) >= 1, 60,
                                      "the next window's model")
-        assert messages["/pidoc/model"][0].header.frame_id == "window_1"
+        assert complete(messages)[0].header.frame_id == "window_1"
+        # the diverged window's baselines went out, each with why it has no estimate
+        diverged = [model_values(m) for m in messages["/pidoc/model"]
+                    if m.header.frame_id == "window_0"]
+        assert diverged and all("mu_pinn" not in values for values in diverged)
         failed = [array for array in messages["/diagnostics"] for s in array.status
                   if s.name == "pidoc: training" and s.level == b"\x02"]
         assert failed and "window 0 failed: TrainingDiverged" in failed[0].status[0].message

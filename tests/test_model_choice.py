@@ -19,8 +19,7 @@ def test_the_parameter_answers_until_an_estimate_of_the_source_passes():
 
 @pytest.mark.parametrize("mu, written, problem", [
     (math.nan, "nan", "not_finite"), (-1.0, "-1.0", "negative"),
-    (1e9, "1e9", "beyond_limit"), ("not_a_number", "one", "not_a_number"),
-    ("no_estimate", "", "no_estimate")])
+    (1e9, "1e9", "beyond_limit"), ("not_a_number", "one", "not_a_number")])
 def test_an_impossible_estimate_is_refused_and_counted_and_the_one_in_use_stays(
         mu, written, problem):
     model = ModelChoice("pinn", 1.0, LIMIT)
@@ -73,3 +72,15 @@ def test_the_limit_applies_to_the_estimates_that_come_after_it_is_set():
     assert model.mu == 5.0
     assert model.take({"pinn": 5.0}, "5.0", 2)[1].startswith(
         "refused the pinn estimate '5.0' of window 2: beyond_limit")
+
+
+def test_a_message_without_the_sources_estimate_and_a_window_sent_again_change_nothing():
+    model = ModelChoice("output_error", 1.0, LIMIT)
+    assert model.take({"pinn": None, "output_error": 1.5}, "1.5", 4) == (
+        "mu_model 1 -> 1.5 (output_error, window 4)", None)
+    assert model.take({"pinn": 1.4, "output_error": 1.5}, "1.5", 4) == (None, None)
+    assert model.take({"pinn": None, "output_error": "not_a_number"}, "x", 5)[1] is not None
+    assert model.take({"pinn": 1.4, "output_error": "not_a_number"}, "x", 5) == (None, None)
+    assert (model.mu, model.updates, model.rejected) == (1.5, 1, 1)
+    model.set("pinn", 1.0, LIMIT, {"mu_source"})
+    assert (model.mu, model.window) == (1.4, 5)

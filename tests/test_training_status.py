@@ -6,13 +6,14 @@ import numpy as np
 import torch
 
 from pidoc_ros.core.config import PidocConfig
-from pidoc_ros.core.identification import Estimate
+from pidoc_ros.core.identification import ESTIMATORS, Estimate
 from pidoc_ros.core.training import TrainResult
 from pidoc_ros.online import training_status as status
 from pidoc_ros.online.latched_outbox import LatchedOutbox
+from pidoc_ros.online.model_board import ModelBoard
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.windowing import Window, Windower
-from pidoc_ros.online.worker import Ending, Job, Outcome
+from pidoc_ros.online.worker import Ending, Estimated, Job, Outcome
 
 NOT_TRAINED = {Ending.FAILED: 0, Ending.CANCELLED: 0}
 
@@ -50,19 +51,33 @@ def test_counts_come_from_the_windower_the_outbox_and_the_runs():
     assert idle["state"] == "buffering"
 
 
-def test_the_last_window_carries_its_span_spacing_result_and_estimates():
-    values = status.last_window(outcome(estimates={"pinn": Estimate(1.49, math.nan, 0.1),
-                                                   "least_squares": None}))
+def test_the_last_window_carries_its_span_spacing_and_result():
+    values = status.last_window(outcome())
     assert np.allclose([values.pop("window_median_spacing_s"), values.pop("window_max_gap_s")],
                        [0.01, 0.03])
-    assert math.isnan(values.pop("mu_estimate_least_squares"))
     assert values == {
         "window_index": 3, "window_start_s": 2.0, "latency_s": 1.75, "iterations": 120,
         "evaluations": 150, "stop_reason": "ftol", "loss": 2.5, "loss_nn": 1.0,
         "loss_ic": 0.5, "loss_desired": 1.0, "train_time_s": 1.5, "kernel": "c",
-        "device": "cpu", "mu_estimate": 1.49}
+        "device": "cpu"}
     failed = status.last_window(outcome(Ending.FAILED, error="RuntimeError: boom"))
     assert "iterations" not in failed and failed["window_index"] == 3
+
+
+def test_identification_carries_each_estimators_latest_or_nan_where_it_has_none():
+    latest = {"pinn": Estimate(1.49, math.nan, 0.1, "ftol"),
+              "output_error": Estimate(1.5001, 0.001, 0.05, "ftol"),
+              "weak_form": "the window does not excite the damping term"}
+    board = ModelBoard()
+    board.add(0, {"weak_form": Estimate(1.4, 0.01, 0.1, "solved")}, ESTIMATORS)
+    known, pending = board.add(1, latest, ESTIMATORS)
+    assert (list(known), pending) == (["pinn", "weak_form", "output_error"], ("least_squares",))
+    values = status.identification(board, 2, 7)
+    assert [math.isnan(values.pop(key)) for key in ("mu_estimate_least_squares",
+                                                     "mu_estimate_weak_form")] == [True, True]
+    assert values == {"mu_estimate": 1.49, "mu_estimate_output_error": 1.5001,
+                      "windows_published": 2, "windows_skipped_baselines": 2,
+                      "samples_without_effort": 7}
 
 
 def test_a_failed_last_window_is_an_error_whatever_else_rose():
@@ -85,13 +100,20 @@ def test_progress_names_the_window_in_training():
 
 
 def test_the_log_lines_say_what_happened_to_a_window():
-    done = outcome(estimates={"pinn": Estimate(1.49, math.nan, 0.1), "least_squares": None})
+    done = outcome(estimates={"pinn": Estimate(1.49, math.nan, 0.1, "ftol", 1.5)})
+    keys = {"pinn": "mu_pinn", "least_squares": "mu_least_squares",
+            "output_error": "mu_output_error"}
     assert status.span(done) == "window 3 [t 2.00-2.05 s]"
-    assert status.published_line(done, 12.25, {"pinn": "mu_pinn",
-                                              "least_squares": "mu_least_squares"}) == (
+    assert status.published_line(done, 12.25, keys) == (
         "window 3 [t 2.00-2.05 s]: 120 iterations, loss 2.5 (nn 1, ic 0.5, desired 1), 1.50 s "
-        "training on the c path; mu_pinn 1.49; mu_least_squares none; published 2.25 s after "
-        "the window filled")
+        "training on the c path; mu_pinn 1.49 (1.50 s); published 2.25 s after the window "
+        "filled")
+    baselines = Estimated(done.job, {"least_squares": "too few samples",
+                                     "output_error": Estimate(1.5, 0.001, 0.05, "ftol", 0.25)},
+                          10.0, 10.3)
+    assert status.estimated_line(baselines, 10.5, keys) == (
+        "window 3 [t 2.00-2.05 s]: textbook estimators; mu_least_squares none; "
+        "mu_output_error 1.5 (0.25 s); published 0.50 s after the window filled")
     assert status.untrained_line(outcome(Ending.CANCELLED)) == \
         "window 3 [t 2.00-2.05 s]: cancelled; nothing published"
     assert status.untrained_line(outcome(Ending.FAILED, error="ValueError: nan")) == \

@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from pidoc_ros.core.control import model_problem
+from pidoc_ros.core.identification import ESTIMATORS
 from pidoc_ros.core.text import cell, markdown_row, markdown_table
 from pidoc_ros.ros import tables
 
@@ -23,8 +23,9 @@ from .episodes import MODEL_WAIT_S, LoopSpec, finish, run_loop, window_figures
 from .processes import ADAPTIVE_RUN, SUMMARY, Child
 from .progress import TrainingProgress
 
-HEADER = ["window", "t (s)", "network's mu_hat", "least squares' mu_hat", "mu_model in force",
-          "plant RMSE vs Lam sin t / Lam", "on the true state / Lam"]
+HEADER = ["window", "t (s)", "network's mu_hat", "least squares' mu_hat", "weak form's mu_hat",
+          "output error's mu_hat", "mu_model in force", "plant RMSE vs Lam sin t / Lam",
+          "on the true state / Lam"]
 
 
 def adaptive_spec(sim: dict, pidoc: dict, controller: dict, args: argparse.Namespace,
@@ -41,16 +42,14 @@ def adaptive_spec(sim: dict, pidoc: dict, controller: dict, args: argparse.Names
         recorder=recorder)
 
 
-def models_in_force(models: dict, windows: int, source: str, mu_model: float) -> list[float]:
-    """The mu the controller used in each window: mu_model until the first estimate, then
-    the last one it accepted (each window's model is in force from the window after)."""
+def models_in_force(taken: dict[int, float], windows: int, mu_model: float) -> list[float]:
+    """The mu the controller used in each window, as its status said when it took each
+    window's estimate (`taken`: window -> mu_model): mu_model until the first, then the
+    latest taken before the window (each window's model is in force from the window after)."""
     in_force, mu = [], mu_model
-    limit = next(s.default for s in tables.CONTROLLER_PARAMETERS if s.name == "model_mu_limit")
     for index in range(windows):
         in_force.append(mu)
-        estimate = float(models.get(index, {}).get(tables.MODEL_ESTIMATES[source], "nan"))
-        if model_problem(estimate, limit) is None:
-            mu = estimate
+        mu = taken.get(index, mu)
     return in_force
 
 
@@ -67,14 +66,14 @@ def run_adaptive(spec: LoopSpec, args: argparse.Namespace, out: Path, domain: in
     rows = []
     if run.episodes:
         figures = window_figures(run.episodes[0], args.window, spec, args.amplitude)[:-1]
-        in_force = models_in_force(run.models, len(figures), args.mu_source, args.mu_model)
+        in_force = models_in_force(run.taken_models, len(figures), args.mu_model)
         print("\n" + "\n".join(markdown_table(HEADER, [])))
         for window, mu in zip(figures, in_force):
             model = run.models.get(window["window"], {})
             rows.append({**window, "mu_model_in_force": mu, "model": model})
             print(markdown_row([
                 str(window["window"]), f"{window['t_start_s']:.1f}-{window['t_end_s']:.1f}",
-                cell(model.get("mu_pinn"), ".5g"), cell(model.get("mu_least_squares"), ".5g"),
+                *(cell(model.get(tables.MODEL_ESTIMATES[name]), ".5g") for name in ESTIMATORS),
                 f"{mu:.5g}", cell(100 * window["plant_rmse_x"] / args.amplitude, ".3g") + "%",
                 cell(100 * window["true_plant_rmse_x"] / args.amplitude, ".3g") + "%"]))
     print(f"\nexit codes: {codes}; {run.outcome} after {time.monotonic() - started:.1f} s")

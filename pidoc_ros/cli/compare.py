@@ -32,7 +32,7 @@ import numpy as np
 
 from pidoc_ros.core.config import SETTINGS
 from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
-from pidoc_ros.core.identification import least_squares_mu
+from pidoc_ros.core.identification import BASELINES, least_squares_mu
 from pidoc_ros.core.plant import PAPER_DT
 from pidoc_ros.lifecycle import ExitCode, stop_on_signals
 from pidoc_ros.paper.cluster import Cluster, ClusterError
@@ -69,8 +69,8 @@ class Row:
     @property
     def seeded(self) -> bool:
         """Its figures depend on the network's seed: it runs once per seed. A controller fed
-        by least squares does not: the loop is the same whatever the network beside it."""
-        return self.pidoc is not None and self.controller.get("mu_source") != "least_squares"
+        by a baseline does not: the loop is the same whatever the network beside it."""
+        return self.pidoc is not None and self.controller.get("mu_source") not in BASELINES
 
 
 FOLLOW_PIDOC = {"reference": "trajectory"}

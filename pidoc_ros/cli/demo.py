@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from pidoc_ros.core.identification import CHANNELS
+from pidoc_ros.core.identification import CHANNELS, ESTIMATORS
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.ros import tables
 
@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="one episode of --windows windows: pidoc identifies each window "
                        "and vdp_controller takes its mu from the estimates (try --mu 1.5 "
                        "--window 1000 --windows 3 --layers 3 --max-iter 1500)")
-    learn.add_argument("--mu-source", choices=("pinn", "least_squares"), default="pinn",
+    learn.add_argument("--mu-source", choices=ESTIMATORS, default="pinn",
                        help="the estimate the controller takes (default: pinn)")
     learn.add_argument("--identify-from", choices=CHANNELS, default=CHANNELS[0],
                        help=f"what pidoc fits (default: {CHANNELS[0]})")

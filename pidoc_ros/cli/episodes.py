@@ -124,6 +124,8 @@ class LoopRun:
     outcome: str = "not started"
     kids: list[Child] = field(default_factory=list)
     models: dict[int, dict] = field(default_factory=dict)     # pidoc/model, by window
+    # the controller's mu_model once it took each window's estimate (its status says so)
+    taken_models: dict[int, float] = field(default_factory=dict)
     drift_applied_at: float | None = None     # the latest sample's t when the sim took mu
 
     @property
@@ -339,10 +341,15 @@ class EpisodeRunner:
             if failed:
                 raise LoopFailed(f"{tables.PIDOC_NODE}: {failed:.0f} window(s) failed to "
                                  f"identify: {self._statuses[self._pidoc][1].get('stop_reason')}")
-            return len(self._run.models) >= expected and expected - 1 in self._training
+            return self._identified() >= expected and expected - 1 in self._training
         self._wait(identified, lambda: f"the models of {expected} windows "
-                   f"({len(self._run.models)} came)", started)
+                   f"({self._identified()} came)", started)
         return self._training[expected - 1]
+
+    def _identified(self) -> int:
+        """Windows whose every estimator has answered (pidoc sends a window again as each
+        finishes; the last message carries them all)."""
+        return sum(not values.get("estimators_pending") for values in self._run.models.values())
 
     def _reset_sim(self, index: int) -> None:
         if not self._reset.wait_for_service(timeout_sec=10.0):
@@ -421,6 +428,8 @@ class EpisodeRunner:
                 self._progress.update(values)
             if status.name == self._pidoc and "iterations" in values:
                 self._training[int(values["window_index"])] = values
+            elif status.name == self._controller and values.get("model_window", -1) >= 0:
+                self._run.taken_models[int(values["model_window"])] = values["mu_model"]
             elif status.name in self._monitor and "report" in values:
                 self._reports.setdefault(int(values["report"]), {})[
                     self._monitor[status.name]] = values

@@ -17,6 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 CHANNELS = ("charge_and_current", "charge")
+# the network, then the textbook baselines (`baselines`), each published under its name
+ESTIMATORS = ("pinn", "least_squares", "weak_form", "output_error")
+BASELINES = ESTIMATORS[1:]
 # 51 samples (0.5 s at the paper's dt, a twelfth of the period). No one window is best: a
 # wider one smooths noise better but bends its cubics round the circuit's sharp turns. On
 # the controlled circuit 101 samples cut the error from the charge alone at 5% noise from 9%
@@ -35,23 +38,70 @@ class IdentifySettings:
     mu_initial: float = 1.0
     residual_weight: float = RESIDUAL_WEIGHT
     savgol_window: int = SAVGOL_WINDOW
+    estimators: tuple[str, ...] = ESTIMATORS
+    weak_form_support: int = 0               # samples; 0 = the rule of `weak_form`
+    output_error_segments: int = 1           # multiple shooting's segments; 1 = single
+
+
+def parse_estimators(text: str) -> tuple[str, ...]:
+    """`all`, or estimators' names separated by commas, in ESTIMATORS' order (ValueError)."""
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    if names == ["all"]:
+        return ESTIMATORS
+    unknown = [name for name in names if name not in ESTIMATORS]
+    if unknown or not names:
+        raise ValueError(f"estimators must be all, or some of {', '.join(ESTIMATORS)} "
+                         f"separated by commas (got {text!r})")
+    return tuple(name for name in ESTIMATORS if name in names)
 
 
 @dataclass(frozen=True)
 class Estimate:
     mu: float
-    standard_error: float      # of mu, from the regression's residual (least squares only)
-    residual_rms: float        # RMS of x'' - mu (1 - x^2) x' + x - u at the estimate
+    standard_error: float      # of mu, one sigma; nan where the estimator states none
+    residual_rms: float        # RMS of the plant's residual at the estimate (each says which)
+    stop_reason: str           # why the estimator stopped: its optimiser's word, or "solved"
+    seconds: float = math.nan  # what it took on this window
+
+
+def check_channel(identify_from: str) -> None:
+    if identify_from not in CHANNELS:
+        raise ValueError(f"identify_from must be one of {', '.join(CHANNELS)} "
+                         f"(got {identify_from!r})")
+
+
+def check_effort(effort) -> np.ndarray:
+    """The samples' efforts as floats; a window with a sample that carries none is refused,
+    since taking its force as 0 would bias every estimate silently."""
+    effort = np.asarray(effort, dtype=float)
+    missing = int(np.count_nonzero(~np.isfinite(effort[1:])))
+    if missing:
+        raise ValueError(f"{missing} samples of the window carry no force (effort): the "
+                         "plant cannot be identified without the force applied to it")
+    return effort
 
 
 def forcing_at_samples(effort) -> np.ndarray:
     """u at each sample time from the samples' efforts. Sample k reports the force held over
     the step that ended at it, so u jumps at every sample; the mean of the two steps either
-    side is what a smooth fit through the sample sees (the last sample has only one)."""
-    effort = np.nan_to_num(np.asarray(effort, dtype=float), nan=0.0)
+    side is what a smooth fit through the sample sees. The first and the last sample have
+    one step inside the window: the first's own effort is the force before the window."""
+    effort = check_effort(effort)
     u = effort.copy()
-    u[:-1] = 0.5 * (effort[:-1] + effort[1:])
+    u[1:-1] = 0.5 * (effort[1:-1] + effort[2:])
+    u[0] = effort[1] if effort.size > 1 else 0.0
     return u
+
+
+def correlated_sum_spread(terms: np.ndarray, lags: int) -> float:
+    """The standard deviation of sum(terms) when each term is correlated with its neighbours up
+    to `lags` apart (Newey-West, Bartlett weights): the residuals of a filtered or integrated
+    signal are, and the textbook variance, which takes them as independent, understates it."""
+    terms = np.asarray(terms, dtype=float) - np.mean(terms)
+    total = float(terms @ terms)
+    for lag in range(1, min(lags, terms.size - 1) + 1):
+        total += 2.0 * (1.0 - lag / (lags + 1)) * float(terms[lag:] @ terms[:-lag])
+    return math.sqrt(max(total, 0.0))
 
 
 def least_squares_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
@@ -60,9 +110,7 @@ def least_squares_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
     with `identify_from = charge`. The filters take the median spacing as the grid's; the
     half-window at each end, where they extrapolate, is left out of the regression."""
     t, x, x_dot = (np.asarray(a, dtype=float) for a in (t, x, x_dot))
-    if identify_from not in CHANNELS:
-        raise ValueError(f"identify_from must be one of {', '.join(CHANNELS)} "
-                         f"(got {identify_from!r})")
+    check_channel(identify_from)
     if savgol_window < 5 or savgol_window % 2 == 0:
         raise ValueError(f"savgol_window must be odd and >= 5 (got {savgol_window})")
     if t.size < 2 * savgol_window:
@@ -86,11 +134,19 @@ def least_squares_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
     inner = slice(savgol_window // 2, t.size - savgol_window // 2)
     phi = ((1.0 - position * position) * velocity)[inner]
     y = (acceleration + position - u)[inner]
-    gram = float(phi @ phi)
+    # the filters correlate the residuals over their window
+    mu, spread, residual = fit_linear_in_mu(phi, y, savgol_window)
+    return Estimate(mu, spread, float(np.sqrt(np.mean(residual ** 2))), "solved")
+
+
+def fit_linear_in_mu(regressor: np.ndarray, target: np.ndarray, correlated_over: int
+                     ) -> tuple[float, float, np.ndarray]:
+    """target = mu regressor by least squares: mu, its standard error with the residuals
+    correlated over `correlated_over` neighbours, and the residuals."""
+    gram = float(regressor @ regressor)
     if not gram > 0.0:
         raise ValueError("the window does not excite the damping term (1 - x^2) x': "
                          "mu cannot be identified from it")
-    mu = float(phi @ y) / gram
-    residual = y - mu * phi
-    variance = float(residual @ residual) / max(residual.size - 1, 1)
-    return Estimate(mu, math.sqrt(variance / gram), float(np.sqrt(np.mean(residual ** 2))))
+    mu = float(regressor @ target) / gram
+    residual = target - mu * regressor
+    return mu, correlated_sum_spread(regressor * residual, correlated_over) / gram, residual

@@ -21,7 +21,7 @@ import torch
 
 from .config import PidocConfig
 from .identification import CHANNELS, RESIDUAL_WEIGHT, Estimate, forcing_at_samples
-from .training import WindowFit
+from .training import TrainResult, WindowFit
 
 
 class IdentifyTerms(NamedTuple):
@@ -78,9 +78,10 @@ class IdentifyFit(WindowFit):
     def trajectory(self, params: torch.Tensor) -> np.ndarray:
         return super().trajectory(params[:-1])
 
-    def estimate(self, params: torch.Tensor) -> Estimate:
-        """mu_hat, and the RMS of the plant's residual at it (no standard error: the fit
-        gives none)."""
+    def estimate(self, result: TrainResult) -> Estimate:
+        """mu_hat of a run, and the RMS of the plant's residual at it (no standard error: the
+        fit gives none)."""
         with torch.no_grad():
-            residual = float(self.terms(params).residual)
-        return Estimate(float(params[-1]), float("nan"), float(np.sqrt(residual)))
+            residual = float(self.terms(result.theta).residual)
+        return Estimate(float(result.theta[-1]), float("nan"), float(np.sqrt(residual)),
+                        result.stop_reason, result.train_time_s)

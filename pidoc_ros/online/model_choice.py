@@ -1,5 +1,5 @@
 """The model's mu in a controller's laws: the `mu_model` parameter, or pidoc's latest estimate
-of `mu_source` (pinn or least_squares) that passed `model_problem`.
+of `mu_source` (an estimator's name) that passed `model_problem`.
 
 Pure: the controller node hands on the parameters and each pidoc/model message's estimates,
 and logs what this says.
@@ -20,6 +20,7 @@ class ModelChoice:
     def __init__(self, source: str, parameter: float, limit: float):
         self.source, self.parameter, self.limit = source, parameter, limit
         self._estimates: dict[str, tuple[float, int]] = {}          # source -> (mu, window)
+        self._seen: dict[str, tuple[float | str, int]] = {}      # the last read, taken or not
         self.updates = self.rejected = 0
 
     @property
@@ -57,14 +58,19 @@ class ModelChoice:
                     f"{source}; mu_model stays {self}")
         return None
 
-    def take(self, estimates: dict[str, float | str], written: str,
+    def take(self, estimates: dict[str, float | str | None], written: str,
              window: int | None) -> tuple[str | None, str | None]:
-        """Keep each source's estimate of a window that passes (`estimates`: source -> mu, or
-        why there is none; `written`: the text of the source in use's); what to log of the
-        source in use's, as info (taken) or as a warning (refused), both counted."""
+        """Keep each source's estimate of a window that passes (`estimates`: source -> mu, why
+        there is none, or None where the message does not carry it; `written`: the text of the
+        source in use's); what to log of the source in use's, as info (taken) or as a warning
+        (refused), both counted. A window's estimate that came already (pidoc sends each
+        window again as more estimators finish) is not taken twice."""
         window = NO_WINDOW if window is None else window
         before, taken, refused = self.mu, None, None
         for source, mu in estimates.items():
+            if mu is None or self._seen.get(source) == (mu, window):
+                continue
+            self._seen[source] = (mu, window)
             problem = mu if isinstance(mu, str) else model_problem(mu, self.limit)
             if problem is None:
                 self._estimates[source] = (mu, window)

@@ -7,16 +7,19 @@ from __future__ import annotations
 
 import math
 
+from pidoc_ros.core.identification import BASELINES, Estimate
+
 from .latched_outbox import WAITING_LIMIT, LatchedOutbox
+from .model_board import ModelBoard
 from .windowing import Windower
-from .worker import Ending, Job, Outcome
+from .worker import Ending, Estimated, Job, Outcome
 
 RISES = ("samples dropped", "samples missing",
          "windows skipped (training is slower than the windows arrive)")
 
 
-def span(outcome: Outcome) -> str:
-    window = outcome.job.window
+def span(outcome: Outcome | Estimated | Job) -> str:
+    window = (outcome if isinstance(outcome, Job) else outcome.job).window
     return f"window {window.index} [t {window.t[0]:.2f}-{window.t[-1]:.2f} s]"
 
 
@@ -65,11 +68,28 @@ def last_window(last: Outcome) -> dict:
                       **{f"loss_{k}": v for k, v in result.loss_terms.items()},
                       train_time_s=result.train_time_s, kernel=result.kernel,
                       device=result.device)
-    if last.estimates is not None:
-        pinn, least_squares = last.estimates["pinn"], last.estimates["least_squares"]
-        values.update(mu_estimate=pinn.mu, mu_estimate_least_squares=(
-            least_squares.mu if least_squares is not None else math.nan))
     return values
+
+
+def _mu(estimate: Estimate | str | None) -> float:
+    return estimate.mu if isinstance(estimate, Estimate) else math.nan
+
+
+def identification(board: ModelBoard, baselines_skipped: int, without_effort: int) -> dict:
+    """Each estimator's latest estimate (nan: none yet, or its last window gave none), the
+    windows with an estimate out (each goes out once per estimator that finishes), the
+    windows the textbook estimators skipped, and the samples that carried no force."""
+    latest = board.latest
+    return {"mu_estimate": _mu(latest.get("pinn")),
+            **{f"mu_estimate_{name}": _mu(latest.get(name)) for name in BASELINES},
+            "windows_published": board.windows,
+            "windows_skipped_baselines": baselines_skipped,
+            "samples_without_effort": without_effort}
+
+
+def baselines_skip_warning(newer: Job, skipped_in_all: int) -> str:
+    return (f"{span(newer)}: the textbook estimators are still on an older window; the one "
+            f"waiting was skipped ({skipped_in_all} in all)")
 
 
 def level(last: Outcome | None, rises: tuple[int, int, int], state: str) -> tuple[str, str]:
@@ -106,14 +126,39 @@ def dropped_line(dropped: Outcome) -> str:
             "for a reader that does not take them")
 
 
+def _estimates_text(estimates: dict[str, Estimate | str], estimate_keys: dict[str, str]) -> str:
+    return "".join(f"; {estimate_keys[name]} "
+                   + (f"{estimate.mu:.6g} ({estimate.seconds:.2f} s)"
+                      if isinstance(estimate, Estimate) else "none")
+                   for name, estimate in estimates.items())
+
+
 def published_line(outcome: Outcome, published_at: float, estimate_keys: dict[str, str]) -> str:
     """`estimate_keys`: each estimate's name on pidoc/model (mu_pinn, ...), as the log names it."""
     result = outcome.result
     terms = ", ".join(f"{name} {value:.4g}" for name, value in result.loss_terms.items())
     return (f"{span(outcome)}: {result.iterations} iterations, loss {result.final_loss:.6g} "
             f"({terms}), {result.train_time_s:.2f} s training on the {result.kernel} path"
-            + "".join(f"; {estimate_keys[source]} "
-                      + (f"{estimate.mu:.6g}" if estimate else "none")
-                      for source, estimate in (outcome.estimates or {}).items())
+            + _estimates_text(outcome.estimates or {}, estimate_keys)
             + f"; published {published_at - outcome.job.full_at:.2f} s after the window "
             "filled")
+
+
+def estimated_line(estimated: Estimated, published_at: float,
+                   estimate_keys: dict[str, str]) -> str:
+    """A window's textbook estimates, as they go out."""
+    return (f"{span(estimated)}: textbook estimators"
+            + _estimates_text(estimated.estimates, estimate_keys)
+            + f"; published {published_at - estimated.job.full_at:.2f} s after the window "
+            "filled")
+
+
+def published_lines(outcome: Outcome | Estimated, published_at: float,
+                    estimate_keys: dict[str, str]) -> list[str]:
+    """What to log of a window that went out: the published line (info), then a warning for
+    each estimator that gave no estimate."""
+    line = (estimated_line if isinstance(outcome, Estimated) else published_line)(
+        outcome, published_at, estimate_keys)
+    return [line] + [f"{span(outcome)}: no {name} estimate: {problem}"
+                     for name, problem in (outcome.estimates or {}).items()
+                     if isinstance(problem, str)]

@@ -21,7 +21,7 @@ class Window:
     t: np.ndarray
     x: np.ndarray
     x_dot: np.ndarray
-    effort: np.ndarray     # the force each sample reports; 0 where a sample carries none
+    effort: np.ndarray     # the force each sample reports; nan where a sample carries none
 
     def spacing(self) -> tuple[float, float]:
         """(the median spacing of its stamps, the widest gap between two), in seconds."""
@@ -40,6 +40,7 @@ class Windower:
         self._rejected = Counter()
         self.accepted = 0
         self.windows = 0
+        self.without_effort = 0              # buffered with no force: identification refuses them
 
     @property
     def buffered(self) -> int:
@@ -80,8 +81,8 @@ class Windower:
         if self._skip:
             self._skip -= 1
             return None
-        effort = 0.0 if math.isnan(sample.effort) else sample.effort
-        self._samples.append((sample.t, sample.x, sample.x_dot, effort))
+        self.without_effort += math.isnan(sample.effort)
+        self._samples.append((sample.t, sample.x, sample.x_dot, sample.effort))
         if len(self._samples) < self.size:
             return None
         window = Window(self.windows, *np.array(self._samples[:self.size]).T)

@@ -1,11 +1,16 @@
-"""Training windows on a thread beside the ROS executor.
+"""Training windows on a thread beside the ROS executor, and the textbook estimators on
+another.
 
 The executor hands over windows and collects results through queues and never waits on
-training; the worker owns the network weights (for warm starts). When windows arrive faster
-than they train, the newest pending one wins and the others are counted as skipped.
+either; the training worker owns the network weights (for warm starts). When windows arrive
+faster than a worker gets through them, the newest pending one wins and the others are
+counted as skipped.
 
 A job trains PIDOC (the published objective) or, with `identify` settings, identifies the
-plant's mu on its window with the network and with least squares side by side.
+plant's mu on its window: the network on the training worker, and the baselines (least
+squares, the weak form, output error) on the baseline worker, so that their estimates go out
+in a fraction of a second whatever the network does: trains, diverges, is cancelled or
+skipped.
 """
 from __future__ import annotations
 
@@ -18,8 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from pidoc_ros.core.baselines import baseline_estimates
 from pidoc_ros.core.config import PidocConfig
-from pidoc_ros.core.identification import Estimate, IdentifySettings, least_squares_mu
+from pidoc_ros.core.identification import BASELINES, Estimate, IdentifySettings
 from pidoc_ros.core.inverse import IdentifyFit
 from pidoc_ros.core.training import PidocFit, TrainResult, train
 
@@ -34,6 +40,14 @@ class Job:
     warm_start: bool
     full_at: float                   # time.monotonic() when the window filled
     identify: IdentifySettings | None = None     # None: the pidoc objective
+
+    @property
+    def trains_network(self) -> bool:
+        return self.identify is None or "pinn" in self.identify.estimators
+
+    @property
+    def runs_baselines(self) -> bool:
+        return self.identify is not None and bool(set(BASELINES) & set(self.identify.estimators))
 
     def fit(self):
         window = self.window
@@ -61,33 +75,34 @@ class Outcome:
     started_at: float
     finished_at: float
     error: str | None = None         # what a failed run raised
-    # identify: "pinn" and "least_squares" -> the estimate (None: least squares could not
-    # identify this window), with the reason least squares gave none
-    estimates: dict[str, Estimate | None] | None = None
-    least_squares_problem: str | None = None
+    # identify: "pinn" -> the network's estimate
+    estimates: dict[str, Estimate | str] | None = None
 
 
-class TrainingWorker:
-    """One run at a time; a window that comes while idle starts at once, and of those that
-    come while busy only the newest waits (the others are counted as skipped)."""
+@dataclass
+class Estimated:
+    """The baselines of one window: each one's estimate, or why it gave none."""
+    job: Job
+    estimates: dict[str, Estimate | str]
+    started_at: float
+    finished_at: float
 
-    def __init__(self):
-        self.outcomes: queue.Queue[Outcome] = queue.Queue()
+
+class OneAtATime:
+    """A thread that runs one job at a time; a job that comes while idle starts at once, and
+    of those that come while busy only the newest waits (the others are counted as skipped).
+    A subclass says what a job's run gives (`_work`), which goes on `outcomes`."""
+
+    def __init__(self, name: str):
+        self.outcomes: queue.Queue = queue.Queue()
         self._wakeup = threading.Condition()
         self._current: Job | None = None
         self._next: Job | None = None
         self._cancel = threading.Event()
         self._stopping = False
-        self._warm: tuple[tuple, torch.Tensor] | None = None
         self.skipped = 0
-        self.progress: tuple[int, float] | None = None      # (iteration, loss) of the current run
-        self._thread = threading.Thread(target=self._run, name="pidoc-training", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
-
-    def training(self) -> tuple[Job | None, tuple[int, float] | None]:
-        """The run in progress, if any, and its latest (iteration, loss), read together."""
-        with self._wakeup:
-            return self._current, self.progress if self._current is not None else None
 
     def submit(self, job: Job) -> Job | None:
         """Start `job` or let it wait; the waiting job it replaces (now skipped), if any."""
@@ -126,7 +141,7 @@ class TrainingWorker:
                 if self._stopping:
                     return
                 job = self._current
-            outcome = self._train(job)
+            outcome = self._work(job)
             with self._wakeup:
                 self.outcomes.put(outcome)
                 self._current = None
@@ -138,9 +153,39 @@ class TrainingWorker:
         """Make `job` the current run (under the lock); a cancel from now on is its own."""
         self._current = job
         self._cancel.clear()
+
+    def _work(self, job: Job):
+        """The run of one job: what goes on `outcomes`."""
+        raise NotImplementedError
+
+
+class BaselineWorker(OneAtATime):
+    def __init__(self):
+        super().__init__("pidoc-baselines")
+
+    def _work(self, job: Job) -> Estimated:
+        started, window = time.monotonic(), job.window
+        estimates = baseline_estimates(window.t, window.x, window.x_dot, window.effort,
+                                       job.identify)
+        return Estimated(job, estimates, started, time.monotonic())
+
+
+class TrainingWorker(OneAtATime):
+    def __init__(self):
+        self._warm: tuple[tuple, torch.Tensor] | None = None
+        self.progress: tuple[int, float] | None = None      # (iteration, loss) of the current run
+        super().__init__("pidoc-training")
+
+    def training(self) -> tuple[Job | None, tuple[int, float] | None]:
+        """The run in progress, if any, and its latest (iteration, loss), read together."""
+        with self._wakeup:
+            return self._current, self.progress if self._current is not None else None
+
+    def _start(self, job: Job) -> None:
+        super()._start(job)
         self.progress = None
 
-    def _train(self, job: Job) -> Outcome:
+    def _work(self, job: Job) -> Outcome:
         started = time.monotonic()
         cfg = job.cfg
         shape = (cfg.layers, cfg.neurons, cfg.dtype, job.identify is None)
@@ -159,18 +204,32 @@ class TrainingWorker:
         self._warm = (shape, result.theta)
         outcome = Outcome(job, result, trajectory, Ending.TRAINED, started, time.monotonic())
         if job.identify is not None:
-            self._add_estimates(outcome, fit)
+            outcome.estimates = {"pinn": fit.estimate(result)}
         return outcome
 
-    @staticmethod
-    def _add_estimates(outcome: Outcome, fit: IdentifyFit) -> None:
-        """The network's estimate, and least squares' on the same window beside it."""
-        window, settings = outcome.job.window, outcome.job.identify
-        outcome.estimates = {"pinn": fit.estimate(outcome.result.theta),
-                             "least_squares": None}
-        try:
-            outcome.estimates["least_squares"] = least_squares_mu(
-                window.t, window.x, window.x_dot, window.effort, settings.identify_from,
-                settings.savgol_window)
-        except ValueError as error:
-            outcome.least_squares_problem = str(error)
+
+class WindowWorkers:
+    """The network's worker and the baselines' side by side: each window goes to those its
+    job runs, and what they finish comes back in one stream."""
+
+    def __init__(self):
+        self.network = TrainingWorker()
+        self.baselines = BaselineWorker()
+
+    def submit(self, job: Job) -> tuple[Job | None, bool]:
+        """The network's waiting job that `job` replaced (skipped), if any, and whether the
+        baselines skipped one."""
+        baselines_skipped = job.runs_baselines and self.baselines.submit(job) is not None
+        return (self.network.submit(job) if job.trains_network else None), baselines_skipped
+
+    def finished(self) -> list[Outcome | Estimated]:
+        """What the workers finished since the last call, the baselines' first."""
+        done = []
+        for worker in (self.baselines, self.network):
+            while not worker.outcomes.empty():
+                done.append(worker.outcomes.get_nowait())
+        return done
+
+    def close(self) -> bool:
+        """Stop both; True if both threads ended in time."""
+        return all([self.network.close(), self.baselines.close()])

@@ -7,14 +7,16 @@ with the reference it followed as the command's position and velocity (empty whe
 force), so that a monitor can measure the plant against it. Outside a trajectory's span it
 applies no force and counts the sample as reference_missing.
 
-The model's mu in the laws is the `mu_model` parameter, or with `mu_source` = pinn or
-least_squares the latest estimate of that source that pidoc published on `model_topic`, from
-the next sample on (the parameter until one comes). An estimate that is not finite, negative
-or above `model_mu_limit` (or missing, or not a number) is refused and counted, and the one in
-use stays. Every estimate of either source that passes is kept, so that switching `mu_source`
-at run time takes effect at once; with mu_source = parameter they change nothing.
+The model's mu in the laws is the `mu_model` parameter, or with `mu_source` = an estimator's
+name the latest estimate of that estimator that pidoc published on `model_topic`, from the
+next sample on (the parameter until one comes). An estimate that is not finite, negative or
+above `model_mu_limit` (or not a number) is refused and counted, and the one in use stays.
+Every estimate of every source that passes is kept, so that switching `mu_source` at run time
+takes effect at once; with mu_source = parameter they change nothing. pidoc sends a window
+again as more of its estimators finish: a message without mu_source's estimate (yet) changes
+nothing, so a controller fed by a textbook estimator never waits for the network.
 
-With `wait_for_model` = N > 0 (and mu_source pinn or least_squares) the answer to every N-th
+With `wait_for_model` = N > 0 (and mu_source an estimator) the answer to every N-th
 sample taken is held until an estimate of mu_source has been accepted since that sample came,
 or for `model_wait_timeout` (then the model in use answers, counted); the samples after it
 wait behind it, in order. In lock-step, with pidoc's window = hop = N, each window's model is
@@ -131,11 +133,12 @@ class VdpController(GraphNode):
         taken, refused = self._model.take(
             {source: model_estimate(msg, source) for source in graph.MODEL_ESTIMATES},
             written, window_number(msg))
-        if taken is not None:
-            self.get_logger().info(taken)
         if refused is not None:
             self.get_logger().warning(refused, throttle_duration_sec=REFUSED_LOG_PERIOD_S)
         self._answers.gains = replace(self._answers.gains, mu_model=self._model.mu)
+        if taken is not None:
+            self.get_logger().info(taken)
+            self._status()                 # the model in force, before the first answer by it
         self._answer_waiting()
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:

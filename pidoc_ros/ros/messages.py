@@ -121,20 +121,27 @@ def trajectory_from(msg: JointTrajectory) -> Trajectory | str:
 
 
 def model_msg(status_name: str, window: int, t: np.ndarray, identify_from: str,
-              estimates: dict) -> DiagnosticArray:
-    """pidoc/model for one window: stamped and numbered as its trajectories are, one value per
-    figure of each estimator (`estimates`: "pinn" / "least_squares" -> Estimate or None), the
-    estimates written exactly so that a controller reads the value that was computed."""
+              estimates: dict, pending: tuple[str, ...]) -> DiagnosticArray:
+    """pidoc/model for one window: stamped and numbered as its trajectories are, the figures of
+    each estimator known so far (`estimates`: name -> Estimate, or why it gave none) and the
+    names of those still to come; estimates written exactly, so that a controller reads the
+    value that was computed."""
     values = {"window": window, "window_start_s": float(t[0]), "window_end_s": float(t[-1]),
-              "samples": int(len(t)), "identify_from": identify_from}
+              "samples": int(len(t)), "identify_from": identify_from,
+              "estimators_pending": ",".join(pending)}
     for source, estimate in estimates.items():
         key = MODEL_ESTIMATES[source]
-        figures = {key: "mu", f"{key}_residual_rms": "residual_rms"}
-        if source == "least_squares":
-            figures[f"{key}_standard_error"] = "standard_error"
-        values.update({name: repr(getattr(estimate, field)) if estimate is not None else "nan"
-                       for name, field in figures.items()})
+        if isinstance(estimate, str):
+            values.update({key: "nan", f"{key}_stop_reason": estimate})
+            continue
+        values.update({key: repr(estimate.mu),
+                       f"{key}_residual_rms": repr(estimate.residual_rms),
+                       f"{key}_standard_error": repr(estimate.standard_error),
+                       f"{key}_stop_reason": estimate.stop_reason,
+                       f"{key}_seconds": f"{estimate.seconds:.3f}"})
     message = ", ".join(f"{MODEL_ESTIMATES[s]} = {values[MODEL_ESTIMATES[s]]}" for s in estimates)
+    if pending:
+        message += f" ({', '.join(pending)} to come)"
     status = DiagnosticStatus(level=DiagnosticStatus.OK, name=status_name, hardware_id=JOINT,
                               message=message,
                               values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
@@ -144,9 +151,9 @@ def model_msg(status_name: str, window: int, t: np.ndarray, identify_from: str,
     return msg
 
 
-def model_estimate(msg: DiagnosticArray, source: str) -> float | str:
-    """The estimate of mu from `source` ("pinn" or "least_squares") in a pidoc/model message,
-    or why there is none: no status carries it (no_estimate), or it is not a number."""
+def model_estimate(msg: DiagnosticArray, source: str) -> float | str | None:
+    """The estimate of mu from `source` (an estimator's name) in a pidoc/model message, why it
+    is none (not_a_number), or None where the message does not carry it (yet)."""
     key = MODEL_ESTIMATES[source]
     for status in msg.status:
         for pair in status.values:
@@ -155,4 +162,4 @@ def model_estimate(msg: DiagnosticArray, source: str) -> float | str:
                     return float(pair.value)
                 except ValueError:
                     return "not_a_number"
-    return "no_estimate"
+    return None

@@ -4,7 +4,9 @@ Thin by design: samples go into a `Windower`, full windows to a `TrainingWorker`
 and finished runs come back through a queue that a short timer empties to publish
 pidoc/control and pidoc/desired (latched) and the node's status on /diagnostics. With
 `objective = identify` a window's run identifies the plant instead, and what goes out is
-pidoc/model (latched): the network's estimate of mu and least squares' beside it.
+pidoc/model (latched): the network's estimate of mu and the textbook estimators' beside it.
+The textbook estimators run on a thread of their own, and their estimates go out as soon as
+they are ready; the network's follows in a second message of the same window.
 """
 from __future__ import annotations
 
@@ -18,17 +20,18 @@ from rclpy.duration import Duration
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from pidoc_ros.core.config import ConfigError, PidocConfig
+from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.desired import desired_trajectory
-from pidoc_ros.core.identification import IdentifySettings
+from pidoc_ros.core.identification import IdentifySettings, parse_estimators
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.online import training_status as status
 from pidoc_ros.online.latched_outbox import ACK_WAIT_S, LatchedOutbox
+from pidoc_ros.online.model_board import ModelBoard
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import PENDING
 from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.wire import JointStates
-from pidoc_ros.online.worker import Ending, Job, Outcome, TrainingWorker
+from pidoc_ros.online.worker import Ending, Estimated, Job, Outcome, WindowWorkers
 
 from . import graph, tables
 from .diagnostics import diagnostic_array, diagnostic_status
@@ -53,7 +56,9 @@ def identify_settings(values: dict) -> IdentifySettings | None:
     if values["objective"] != "identify":
         return None
     return IdentifySettings(values["identify_from"], values["mu_initial"],
-                            values["residual_weight"], values["savgol_window"])
+                            values["residual_weight"], values["savgol_window"],
+                            parse_estimators(values["estimators"]), values["weak_form_support"],
+                            values["output_error_segments"])
 
 
 def training_job(window: Window, values: dict, full_at: float) -> Job:
@@ -66,8 +71,9 @@ def training_job(window: Window, values: dict, full_at: float) -> Job:
 def _task(values: dict) -> str:
     cfg = training_config(values)
     task = (f"identifying mu from the {values['identify_from'].replace('_', ' ')} "
-            f"(from mu = {values['mu_initial']:g}) with a {cfg.layers}x{cfg.neurons} network "
-            "and least squares" if values["objective"] == "identify" else
+            f"(from mu = {values['mu_initial']:g}) by "
+            f"{', '.join(parse_estimators(values['estimators']))} (the network "
+            f"{cfg.layers}x{cfg.neurons})" if values["objective"] == "identify" else
             f"PIDOC {cfg.layers}x{cfg.neurons}, Lam={cfg.amplitude}, lam={cfg.lam}")
     return f"{task}, window={values['window']}, hop={values['hop']}"
 
@@ -75,9 +81,12 @@ def _task(values: dict) -> str:
 def _config_problem(values: dict) -> str | None:
     if values["savgol_window"] % 2 == 0:
         return f"savgol_window must be odd (got {values['savgol_window']})"
+    if 0 < values["weak_form_support"] < 5:
+        return f"weak_form_support must be 0 or at least 5 (got {values['weak_form_support']})"
     try:
+        parse_estimators(values["estimators"])
         training_config(values)
-    except ConfigError as error:
+    except ValueError as error:          # ConfigError is one
         return str(error)
     return None
 
@@ -92,7 +101,8 @@ class PidocNode(GraphNode):
         values = self.values()
         self._windower = Windower(values["window"], values["hop"])
         self._sample_bound = values["sample_bound"]
-        self._worker = TrainingWorker()
+        self._workers = WindowWorkers()
+        self._board = ModelBoard()
         self._outbox = LatchedOutbox()
         self._last = None               # the latest Outcome reported: published, or failed
         self._not_trained = {Ending.FAILED: 0, Ending.CANCELLED: 0}
@@ -129,16 +139,17 @@ class PidocNode(GraphNode):
             return
         for window in self._windower.add(sample):
             job = training_job(window, self.values(), time.monotonic())
-            skipped = self._worker.submit(job)
-            if skipped is not None:
+            skipped, baselines_skipped = self._workers.submit(job)
+            if skipped is not None or baselines_skipped:
                 self.get_logger().warning(
                     status.skip_warning(skipped, job, job.full_at - self._filled_at, self._last,
-                                        self._worker.skipped),
+                                        self._workers.network.skipped) if skipped else
+                    status.baselines_skip_warning(job, self._workers.baselines.skipped),
                     throttle_duration_sec=PROGRESS_LOG_PERIOD_S)
             self._filled_at = job.full_at
 
     def _on_cancel(self, _request, response):
-        response.success = self._worker.cancel_current()
+        response.success = self._workers.network.cancel_current()
         response.message = "cancelling the run in progress" if response.success \
             else "no training run in progress"
         return response
@@ -146,8 +157,8 @@ class PidocNode(GraphNode):
     def _collect(self) -> None:
         """Take finished runs from the worker; publish the next trained window when the
         outbox lets it go (`online.latched_outbox`)."""
-        while not self._worker.outcomes.empty():
-            self._take(self._worker.outcomes.get_nowait())
+        for outcome in self._workers.finished():
+            self._take(outcome)
         if self._outbox and self._readers_matched():
             due = self._outbox.take(all(pub.wait_for_all_acked(NO_WAIT) for pub in self._results),
                                     time.monotonic())
@@ -159,9 +170,9 @@ class PidocNode(GraphNode):
                 self._publish(due.item)
                 self._status()
 
-    def _take(self, outcome: Outcome) -> None:
+    def _take(self, outcome: Outcome | Estimated) -> None:
         log = self.get_logger()
-        if outcome.ending is Ending.TRAINED:
+        if isinstance(outcome, Estimated) or outcome.ending is Ending.TRAINED:
             if (dropped := self._outbox.add(outcome)) is not None:
                 log.warning(status.dropped_line(dropped))
             return
@@ -180,28 +191,33 @@ class PidocNode(GraphNode):
                                once=True)
         return False
 
-    def _publish(self, outcome: Outcome) -> None:
-        window = outcome.job.window
+    def _publish(self, outcome: Outcome | Estimated) -> None:
+        window, log = outcome.job.window, self.get_logger()
         if self._identifying:
+            settings = outcome.job.identify
+            known, pending = self._board.add(window.index, outcome.estimates,
+                                             settings.estimators)
             self._results[0].publish(model_msg(self._model_status, window.index, window.t,
-                                               outcome.job.identify.identify_from,
-                                               outcome.estimates))
+                                               settings.identify_from, known, pending))
         else:
             self._results[0].publish(trajectory_msg(window.t, outcome.trajectory,
                                                     window.index))
             desired = np.array(desired_trajectory(window.t, outcome.job.cfg.amplitude))
             self._results[1].publish(trajectory_msg(window.t, desired, window.index))
-        self._last = outcome
-        self.get_logger().info(status.published_line(outcome, self._outbox.published_at,
-                                                     graph.MODEL_ESTIMATES))
-        if outcome.least_squares_problem:
-            self.get_logger().warning(f"{status.span(outcome)}: no least-squares estimate: "
-                                      f"{outcome.least_squares_problem}")
+        self._last = outcome if isinstance(outcome, Outcome) else self._last
+        line, *problems = status.published_lines(outcome, self._outbox.published_at,
+                                                 graph.MODEL_ESTIMATES)
+        log.info(line)
+        for problem in problems:
+            log.warning(problem)
 
     def _status(self) -> None:
-        training, progress = self._worker.training()
-        values = status.counts(self._windower, self._outbox, self._worker.skipped,
+        training, progress = self._workers.network.training()
+        values = status.counts(self._windower, self._outbox, self._workers.network.skipped,
                                self._not_trained, training is not None)
+        if self._identifying:
+            values.update(status.identification(self._board, self._workers.baselines.skipped,
+                                                self._windower.without_effort))
         if progress is not None:
             iteration, loss = progress
             self.get_logger().info(f"window {training.window.index}: iteration {iteration}, "
@@ -218,7 +234,7 @@ class PidocNode(GraphNode):
     def close(self) -> ExitCode:
         """Stop and join the training thread before the node goes, and leave a last status
         with the final counts; the exit code."""
-        code = ExitCode.OK if self._worker.close() else ExitCode.FAILED
+        code = ExitCode.OK if self._workers.close() else ExitCode.FAILED
         if pending := self._windower.timeline.pending:
             self.get_logger().warning(f"stopping with {pending} samples {PENDING} "
                                       "(samples_pending)")

@@ -7,13 +7,13 @@ import math
 
 from pidoc_ros.core.config import SETTINGS
 from pidoc_ros.core.control import LAWS, Gains
-from pidoc_ros.core.identification import CHANNELS, RESIDUAL_WEIGHT, SAVGOL_WINDOW
+from pidoc_ros.core.identification import CHANNELS, ESTIMATORS, RESIDUAL_WEIGHT, SAVGOL_WINDOW
 from pidoc_ros.core.settings import Setting
 
 OBJECTIVES = ("pidoc", "identify")
-MU_SOURCES = ("parameter", "pinn", "least_squares")
+MU_SOURCES = ("parameter", *ESTIMATORS)
 # each estimator's key in a pidoc/model message (`graph.MODEL`), by mu_source
-MODEL_ESTIMATES = {"pinn": "mu_pinn", "least_squares": "mu_least_squares"}
+MODEL_ESTIMATES = {name: f"mu_{name}" for name in ESTIMATORS}
 
 # the nodes' default names; `-r __node:=...` renames one
 SIM_NODE, PIDOC_NODE, MONITOR_NODE = "vdp_sim", "pidoc", "pidoc_monitor"
@@ -81,6 +81,13 @@ PIDOC_PARAMETERS = [
             "against the data term (docs/identification.md)", lower=0.0, lower_open=True),
     Setting("savgol_window", SAVGOL_WINDOW, "identify: samples in the Savitzky-Golay filter "
             "of the least-squares estimator (odd, >= 5)", lower=5),
+    Setting("estimators", "all", "identify: which estimators run on each window, all or "
+            f"some of {', '.join(ESTIMATORS)} separated by commas"),
+    Setting("weak_form_support", 0, "identify: the weak form's test functions span this many "
+            "samples; 0 = half the charge's dominant period, read off each window", lower=0),
+    Setting("output_error_segments", 1, "identify: output error's multiple-shooting "
+            "segments, each from a state of its own; 1 = one replay of the whole window",
+            lower=1),
     SAMPLE_BOUND,
 ]
 
@@ -106,14 +113,14 @@ CONTROLLER_PARAMETERS = [
     Setting("reference_topic", "pidoc/control", "the JointTrajectory followed when "
             "reference = trajectory", read_only=True),
     Setting("mu_source", "parameter", "where mu_model comes from: parameter (mu_model as "
-            "set), or pinn / least_squares: pidoc's latest estimate on model_topic, from the "
-            "next sample on", choices=MU_SOURCES),
+            "set), or an estimator's name: pidoc's latest estimate of it on model_topic, "
+            "from the next sample on", choices=MU_SOURCES),
     Setting("model_topic", "pidoc/model", "the identified models read when mu_source is "
-            "pinn or least_squares", read_only=True),
+            "an estimator", read_only=True),
     Setting("model_mu_limit", 10.0, "estimates of mu above this (or negative, or not "
             "finite) are refused and counted; 10 x pidoc's default mu_initial", lower=0.0,
             lower_open=True),
-    Setting("wait_for_model", 0, "with mu_source pinn or least_squares: hold the answer to "
+    Setting("wait_for_model", 0, "with mu_source an estimator: hold the answer to "
             "every this-many-th sample until a new estimate has come (or model_wait_timeout "
             "has passed), so that in lock-step each window's model is in force from the "
             "sample that ends it, whatever the identification takes; 0 = never wait",
