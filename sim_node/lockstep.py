@@ -12,7 +12,7 @@ import numpy as np
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.plant import PAPER_DT
 from pidoc_ros.online.samples import NANO, to_nanoseconds
-from sim_node.stepping import Episode
+from sim_node.stepping import Episode, MeasurementNoise
 
 
 @dataclass
@@ -30,18 +30,22 @@ def stamp_seconds(seconds: float) -> float:
 
 
 def lockstep(mu: float, samples: int = 3000, *, noise: float = 0.0, noise_current: float = 0.0,
-             seed: int = 0, law: str = "feedback_linearization", amplitude: float = 2.0,
+             noise_additive: float = 0.0, noise_current_additive: float = 0.0, seed: int = 0,
+             law: str = "feedback_linearization", amplitude: float = 2.0,
              mu_model: Callable[[int, Loop], float] = lambda k, loop: 1.0,
              drift: tuple[int, float] | None = None, dt: float = PAPER_DT) -> Loop:
     """`mu_model(k, loop)`: the controller's model when it answers sample k, given the
-    samples 0 .. k so far; `drift` (k, mu): the plant's mu from the step to sample k on."""
+    samples 0 .. k so far; `drift` (k, mu): the plant's mu from the step to sample k on; the
+    noise arguments are vdp_sim's parameters of the same names."""
     episode = Episode(mu, 1.0, 0.0, dt, np.random.default_rng(seed))
+    measurement_noise = MeasurementNoise(noise, noise_current, noise_additive,
+                                         noise_current_additive)
     loop = Loop(*(np.zeros(samples) for _ in range(5)))
     command = 0.0
     for k in range(samples):
         if drift is not None and k == drift[0]:
             episode.stepper.mu = drift[1]
-        sample = episode.sample(command, noise, noise_current)
+        sample = episode.sample(command, measurement_noise)
         episode.taken()
         t = stamp_seconds(sample.t)
         loop.t[k], loop.x[k], loop.x_dot[k], loop.x_true[k] = \

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pidoc_ros.core.plant import add_relative_noise
+from pidoc_ros.core.plant import add_noise
 from pidoc_ros.online.samples import to_nanoseconds
 from sim_node.inputs import Inputs
 from sim_node.outbox import Outbox
@@ -23,13 +23,29 @@ from sim_node.vdp import VdpStepper
 REPORT_PERIOD_S = 5.0       # wall seconds between the reports of the stepping rate
 
 
-def measured(x: float, x_dot: float, noise: float, noise_current: float,
+class MeasurementNoise(NamedTuple):
+    """vdp_sim's noise parameters, under their names: the standard deviations of each
+    channel's relative noise (x (1 + sigma N)) and additive noise (+ sigma N, in the
+    channel's units)."""
+    noise: float = 0.0
+    noise_current: float = 0.0
+    noise_additive: float = 0.0
+    noise_current_additive: float = 0.0
+
+    @classmethod
+    def of(cls, values: dict) -> MeasurementNoise:
+        return cls(*(values[name] for name in cls._fields))
+
+
+def measured(x: float, x_dot: float, noise: MeasurementNoise,
              rng: np.random.Generator) -> tuple[float, float]:
-    """The charge and the current as measured: the charge's draw first, and the current's only
-    with noise_current > 0, so that with noise alone the samples are those of the batch run's
-    `add_relative_noise`, draw for draw."""
-    return (float(add_relative_noise(x, noise, rng)),
-            float(add_relative_noise(x_dot, noise_current, rng)))
+    """The charge and the current as measured, each value (1 + relative N) + additive N. One
+    draw per nonzero standard deviation (none for a 0), in this order: the charge's relative,
+    the charge's additive, the current's relative, the current's additive. So with `noise`
+    alone the samples are those of the batch run's `add_noise`, draw for draw, and zero
+    additive noise leaves every draw as it was before additive noise existed."""
+    return (float(add_noise(x, noise.noise, rng, noise.noise_additive)),
+            float(add_noise(x_dot, noise.noise_current, rng, noise.noise_current_additive)))
 
 
 class Sampled(NamedTuple):
@@ -54,7 +70,7 @@ class Episode:
         self.finished = False
         self._rng = rng
 
-    def sample(self, force: float, noise: float, noise_current: float) -> Sampled:
+    def sample(self, force: float, noise: MeasurementNoise) -> Sampled:
         """The next sample, stepped to under `force` (a RuntimeError of LSODA leaves the state
         as it was, to step again)."""
         t = self.step * self.dt
@@ -63,7 +79,7 @@ class Episode:
         else:
             force = 0.0
         x, x_dot = self.stepper.state
-        return Sampled(t, x, x_dot, *measured(x, x_dot, noise, noise_current, self._rng), force)
+        return Sampled(t, x, x_dot, *measured(x, x_dot, noise, self._rng), force)
 
     def taken(self) -> None:
         self.step += 1
@@ -91,7 +107,7 @@ class Stepping:
                  clock: Callable[[], float] = time.monotonic):
         self.dt, self.duration = values["dt"], values["duration"]
         self.initial = (values["x0"], values["v0"])
-        self.noise, self.noise_current = values["noise"], values["noise_current"]
+        self.measurement_noise = MeasurementNoise.of(values)
         self.inputs = Inputs(values)
         self.pacing = Pacing(self.dt, values["real_time_factor"])
         self.outbox = Outbox(clock)
@@ -120,7 +136,7 @@ class Stepping:
         if "real_time_factor" in changed:
             self.pace(values["real_time_factor"])
         self.inputs.configure(values, lockstep_set="lockstep" in changed)
-        self.noise, self.noise_current = values["noise"], values["noise_current"]
+        self.measurement_noise = MeasurementNoise.of(values)
 
     def pace(self, real_time_factor: float) -> None:
         """Pace the steps from here on (a wait for readers does not count against them)."""
@@ -178,7 +194,7 @@ class Stepping:
                 return False
             try:
                 sample = self.episode.sample(self.inputs.applied_force(self._clock()),
-                                             self.noise, self.noise_current)
+                                             self.measurement_noise)
             except RuntimeError as error:
                 self.inputs.refuse(error)
                 self._report("failed", error)

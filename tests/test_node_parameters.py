@@ -15,6 +15,7 @@ from pidoc_ros.ros.parameters import parameter_values
 from pidoc_ros.ros.pidoc_node import PidocNode, training_config
 from pidoc_ros.ros.runner import StartupError
 from sim_node.node import VdpSim
+from sim_node.stepping import MeasurementNoise
 
 WITHOUT_CUDA = pytest.mark.skipif(torch.cuda.is_available(),
                                   reason="CUDA is available here: cuda is accepted")
@@ -50,6 +51,8 @@ def make_node(context):
     ("vdp_sim", {"mu": -1.0}, "mu out of range"),
     ("vdp_sim", {"dt": 0.0}, "dt: must be a finite number > 0 (got 0.0)"),
     ("vdp_sim", {"noise": math.inf}, "noise: must be a finite number >= 0 (got inf)"),
+    ("vdp_sim", {"noise_additive": math.inf},
+     "noise_additive: must be a finite number >= 0 (got inf)"),
     ("vdp_sim", {"force_timeout": 0.0}, "force_timeout: must be a finite number > 0"),
     ("vdp_sim", {"x0": math.nan}, "x0: must be a finite number (got nan)"),
     ("pidoc", {"window": 1}, "window out of range"),
@@ -94,6 +97,7 @@ def test_an_unusable_output_directory_is_a_start_up_error(make_node, tmp_path):
     ("vdp_sim", "real_time_factor", math.inf,
      "real_time_factor: must be a finite number >= 0 (got inf)"),
     ("vdp_sim", "dt", 0.02, "read-only"),
+    ("vdp_sim", "noise_current_additive", -0.1, "out of range"),
     ("pidoc_monitor", "rmse_warn", 5.0, "rmse_warn must be <= rmse_error"),
     ("pidoc_monitor", "output_dir", "/tmp/elsewhere", "read-only"),
     ("vdp_controller", "reference", "pidoc", "reference: must be one of desired, trajectory"),
@@ -118,6 +122,10 @@ def test_valid_values_apply_at_run_time(make_node):
     assert pidoc.get_parameter("lam").value == math.inf
     assert sim.set_parameters([Parameter("mu", value=2.5)])[0].successful
     assert sim.get_parameter("mu").value == 2.5
+    assert all(r.successful for r in sim.set_parameters([
+        Parameter("noise_additive", value=0.01), Parameter("noise_current_additive", value=0.02)]))
+    assert sim._stepping.measurement_noise == MeasurementNoise(noise_additive=0.01,
+                                                                noise_current_additive=0.02)
 
 
 def test_controller_gains_and_law_change_at_run_time(make_node):

@@ -1,24 +1,26 @@
 """vdp_sim's stepping without ROS (`sim_node.stepping`, `inputs`, `pacing`, `outbox`,
-`status`): the pacing against its closed form, the lock-step's rules, the holds, the held-back
-queue, the status levels, and the samples against the batch run's draws. A fake wall clock
-stands in for time.monotonic."""
+`status`, `lockstep`): the pacing against its closed form, the lock-step's rules, the holds,
+the held-back queue, the status levels, the samples against the batch run's draws and the
+noise against its closed form. A fake wall clock stands in for time.monotonic."""
 import sys
 
 import numpy as np
 import pytest
 
-from pidoc_ros.core.plant import add_relative_noise
+from pidoc_ros.core.plant import add_noise
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import to_nanoseconds
 from pidoc_ros.ros.flow import PublishFailures
 from sim_node.inputs import Inputs
+from sim_node.lockstep import lockstep
 from sim_node.outbox import Outbox
 from sim_node.pacing import Pacing
 from sim_node.status import Stop, status_level, status_values
-from sim_node.stepping import Episode, Stepping
+from sim_node.stepping import Episode, MeasurementNoise, Stepping, measured
 
 VALUES = {"mu": 1.0, "x0": 1.0, "v0": 0.0, "dt": 0.25, "real_time_factor": 0.0,
-          "duration": 0.0, "noise": 0.0, "noise_current": 0.0, "seed": 0,
+          "duration": 0.0, "noise": 0.0, "noise_current": 0.0, "noise_additive": 0.0,
+          "noise_current_additive": 0.0, "seed": 0,
           "force_timeout": 1.0, "lockstep": False, "lockstep_timeout": 2.0,
           "force_limit": 10.0}
 NO_LOSSES = Stop()
@@ -166,20 +168,77 @@ def test_the_samples_are_the_batch_runs_draws_the_charges_first():
     episode = Episode(1.0, 1.0, 0.0, 0.01, np.random.default_rng(7))
     samples = []
     for _ in range(50):
-        samples.append(episode.sample(0.0, 0.05, 0.0))
+        samples.append(episode.sample(0.0, MeasurementNoise(noise=0.05)))
         episode.taken()
     x = np.array([s.x for s in samples])
     np.testing.assert_array_equal([s.charge for s in samples],
-                                  add_relative_noise(x, 0.05, np.random.default_rng(7)))
+                                  add_noise(x, 0.05, np.random.default_rng(7)))
     assert [s.current for s in samples] == [s.x_dot for s in samples]
     both = Episode(1.0, 1.0, 0.0, 0.01, np.random.default_rng(7))
     draws = np.random.default_rng(7).standard_normal(2 * 3)
     for k in range(3):
-        sample = both.sample(0.0, 0.05, 0.02)
+        sample = both.sample(0.0, MeasurementNoise(noise=0.05, noise_current=0.02))
         both.taken()
         assert sample.charge == sample.x * (1.0 + 0.05 * draws[2 * k])
         assert sample.current == sample.x_dot * (1.0 + 0.02 * draws[2 * k + 1])
     assert to_nanoseconds(both.latest_s) == 20_000_000
+
+
+DRAWS = 20000
+
+
+def measured_many(noise: MeasurementNoise, x: float, x_dot: float, seed: int = 11):
+    """`measured` DRAWS times from one generator: the charges, the currents and the
+    generator's next draw after them."""
+    rng = np.random.default_rng(seed)
+    charges, currents = np.array([measured(x, x_dot, noise, rng) for _ in range(DRAWS)]).T
+    return charges, currents, rng.standard_normal()
+
+
+def test_additive_noise_has_its_standard_deviation_at_a_zero_crossing_and_elsewhere():
+    """x + sigma N on each channel: mean x, standard deviation sigma, whatever x is; 3% is
+    about 6 standard errors of a sample std over 20000 draws (1 / sqrt(2 x 20000) = 0.5%)."""
+    for x, x_dot in ((0.0, 0.0), (1.7, -0.4)):
+        charges, currents, _ = measured_many(
+            MeasurementNoise(noise_additive=0.03, noise_current_additive=0.2), x, x_dot)
+        for values, true, sigma in ((charges, x, 0.03), (currents, x_dot, 0.2)):
+            assert (values - true).std() == pytest.approx(sigma, rel=0.03)
+            assert abs((values - true).mean()) < 4 * sigma / np.sqrt(DRAWS)
+
+
+def test_both_noises_on_a_channel_add_their_variances():
+    """x (1 + r N1) + a N2: variance (r x)^2 + a^2, the two independent; at a zero crossing
+    (the current here) the relative noise vanishes and the additive is all that is left."""
+    charges, currents, _ = measured_many(MeasurementNoise(0.05, 0.05, 0.1, 0.1), 2.0, 0.0)
+    assert charges.std() == pytest.approx(np.hypot(0.05 * 2.0, 0.1), rel=0.03)
+    assert currents.std() == pytest.approx(0.1, rel=0.03)
+
+
+def test_zero_additive_noise_draws_nothing():
+    """With both additive noises at 0 every sample and the generator's state are the relative
+    noises' alone: the charge's draw, then the current's, as before additive noise existed."""
+    charges, currents, after = measured_many(MeasurementNoise(noise=0.05, noise_current=0.02),
+                                             1.5, -0.5)
+    draws = np.random.default_rng(11).standard_normal(2 * DRAWS + 1)
+    assert charges.tolist() == (1.5 * (1.0 + 0.05 * draws[0:-1:2])).tolist()
+    assert currents.tolist() == (-0.5 * (1.0 + 0.02 * draws[1:-1:2])).tolist()
+    assert after == draws[-1]
+
+
+def test_the_draws_come_charge_relative_charge_additive_current_relative_current_additive():
+    rng = np.random.default_rng(5)
+    charge, current = measured(2.0, -1.0, MeasurementNoise(0.1, 0.2, 0.3, 0.4), rng)
+    draws = np.random.default_rng(5).standard_normal(4)
+    assert charge == 2.0 * (1.0 + 0.1 * draws[0]) + 0.3 * draws[1]
+    assert current == -1.0 * (1.0 + 0.2 * draws[2]) + 0.4 * draws[3]
+
+
+def test_the_lockstep_loop_measures_the_charge_with_its_additive_noise():
+    """5% is about 4.5 standard errors of a sample std over 4000 samples."""
+    loop = lockstep(1.0, 4000, noise_additive=0.02, noise_current_additive=0.05)
+    assert (loop.x - loop.x_true).std() == pytest.approx(0.02, rel=0.05)
+    current_alone = lockstep(1.0, 4000, noise_current_additive=0.05)
+    assert current_alone.x.tolist() == current_alone.x_true.tolist()
 
 
 def test_the_status_level_errors_warns_and_settles():
@@ -214,4 +273,5 @@ def test_a_parameter_set_reaches_the_part_it_drives(changed):
                             "noise": 0.1})
     assert sim.episode.stepper.mu == (2.0 if "mu" in changed else 1.0)
     assert sim.pacing.real_time_factor == (1.0 if "real_time_factor" in changed else 0.0)
-    assert sim.inputs.lockstep == ("lockstep" in changed) and sim.noise == 0.1
+    assert sim.inputs.lockstep == ("lockstep" in changed)
+    assert sim.measurement_noise == MeasurementNoise(noise=0.1)

@@ -20,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.cli.episodes import Episode
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
-from pidoc_ros.core.plant import add_relative_noise, simulate
+from pidoc_ros.core.plant import add_noise, simulate
 from pidoc_ros.ros.graph import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import nanoseconds, seconds, to_time, trajectory_msg
 
@@ -93,13 +93,13 @@ def test_truth_comes_with_every_sample_and_both_channels_carry_their_noise():
 
 
 def test_with_noise_alone_the_samples_are_the_batch_runs_noisy_data_and_the_current_is_true():
-    """noise_current = 0 draws nothing: the charge's noise is add_relative_noise's on the
+    """noise_current = 0 draws nothing: the charge's noise is add_noise's on the
     whole trajectory with the same seed, as before noise_current existed."""
     charge, truth, status = run_sim(noise=NOISE, seed=7)
     assert_truth_is_the_batch_solution(charge, truth, status)
     _, x, x_dot, _ = columns(truth)
     _, measured_x, measured_x_dot, _ = columns(charge)
-    expected = add_relative_noise(x, NOISE, np.random.default_rng(7))
+    expected = add_noise(x, NOISE, np.random.default_rng(7))
     assert measured_x.tolist() == expected.tolist()
     assert measured_x_dot.tolist() == x_dot.tolist()
 

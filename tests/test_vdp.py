@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import odeint
 
-from pidoc_ros.core.plant import add_relative_noise, paper_time_grid, simulate
+from pidoc_ros.core.plant import add_noise, paper_time_grid, simulate
 from sim_node.vdp import VdpStepper
 
 
@@ -78,11 +78,11 @@ def test_time_must_advance_and_force_be_finite():
 
 def test_noise_is_multiplicative_and_seeded():
     x = np.linspace(-2, 2, 10001)
-    noisy = add_relative_noise(x, 0.1, np.random.default_rng(3))
-    np.testing.assert_array_equal(noisy, add_relative_noise(x, 0.1, np.random.default_rng(3)))
+    noisy = add_noise(x, 0.1, np.random.default_rng(3))
+    np.testing.assert_array_equal(noisy, add_noise(x, 0.1, np.random.default_rng(3)))
     relative = (noisy - x)[x != 0] / x[x != 0]
     assert relative.std() == pytest.approx(0.1, rel=0.05)
-    np.testing.assert_array_equal(add_relative_noise(x, 0.0, np.random.default_rng(0)), x)
+    np.testing.assert_array_equal(add_noise(x, 0.0, np.random.default_rng(0)), x)
 
 
 def test_a_step_the_integrator_fails_on_keeps_the_state_and_the_next_one_goes_on():

@@ -43,7 +43,8 @@ class Observed:
     monitor: dict = field(default_factory=dict)
 
 
-DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise", "noise_current")
+DEMO_SIM = ("mu", "x0", "v0", "dt", "real_time_factor", "noise", "noise_current",
+            "noise_additive", "noise_current_additive")
 DEMO_PIDOC = ("amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter", "optimizer",
               "reduction", "data_scale", "desired_loss", "dtype", "seed", "warm_start",
               "threads", "device", "mu_initial")

@@ -14,7 +14,7 @@ from .config import PidocConfig
 from .desired import desired_trajectory
 from .files import to_json
 from .metrics import trajectory_metrics
-from .plant import add_relative_noise, simulate
+from .plant import add_noise, simulate
 from .training import PidocFit, Progress, TrainResult, train
 
 
@@ -58,7 +58,7 @@ class OfflineRun:
 
 def run_offline(cfg: PidocConfig, progress: Progress | None = None, cancel=None) -> OfflineRun:
     t, x_free, v_free = simulate(cfg.mu, cfg.x0, cfg.v0)
-    x_data = add_relative_noise(x_free, cfg.noise, np.random.default_rng(cfg.seed))
+    x_data = add_noise(x_free, cfg.noise, np.random.default_rng(cfg.seed))
     fit = PidocFit(cfg, t, x_data, x_initial=cfg.x0)
     result = train(fit, progress=progress, cancel=cancel)
     return OfflineRun(cfg, t, x_data, x_free, v_free, fit.trajectory(result.theta), result)

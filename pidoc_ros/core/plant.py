@@ -38,11 +38,18 @@ def simulate(mu: float, x0: float, v0: float, t: np.ndarray | None = None):
     return t, states[:, 0], states[:, 1]
 
 
-def add_relative_noise(x: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
-    """x (1 + noise N(0, 1)), the multiplicative noise of the authors' noisy data sets."""
-    if noise == 0.0:
-        return np.asarray(x, dtype=float)
-    return x * (1.0 + noise * rng.standard_normal(np.shape(x)))
+def add_noise(x: np.ndarray, relative: float, rng: np.random.Generator,
+              additive: float = 0.0) -> np.ndarray:
+    """x (1 + relative N1) + additive N2: the multiplicative noise of the authors' noisy data
+    sets, which vanishes where x does, and a noise in x's own units, which does not. N1 is
+    drawn for every point of x, then N2; a standard deviation of 0 draws nothing, so that
+    with additive = 0 both the result and the generator's state are relative noise's alone."""
+    noisy = np.asarray(x, dtype=float)
+    if relative != 0.0:
+        noisy = noisy * (1.0 + relative * rng.standard_normal(np.shape(x)))
+    if additive != 0.0:
+        noisy = noisy + additive * rng.standard_normal(np.shape(x))
+    return noisy
 
 
 def check_mu(mu: float) -> None:

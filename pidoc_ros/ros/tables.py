@@ -30,10 +30,14 @@ SIM_PARAMETERS = [
             "possible", lower=0.0),
     Setting("duration", 0.0, "stop stepping after this much simulated time, s; 0 = never",
             lower=0.0, read_only=True),
-    SETTINGS["noise"].replace(help="relative Gaussian noise on the published charge, "
-                                   "x (1 + noise N(0, 1))"),
-    Setting("noise_current", 0.0, "relative Gaussian noise on the published current, "
-            "x' (1 + noise_current N(0, 1))", lower=0.0),
+    SETTINGS["noise"].replace(help="relative (multiplicative) Gaussian noise on the "
+                                   "published charge, x (1 + noise N(0, 1)): none where x = 0"),
+    Setting("noise_current", 0.0, "relative (multiplicative) Gaussian noise on the published "
+            "current, x' (1 + noise_current N(0, 1)): none where x' = 0", lower=0.0),
+    Setting("noise_additive", 0.0, "additive Gaussian noise on the published charge, in its "
+            "units: x + noise_additive N(0, 1)", lower=0.0),
+    Setting("noise_current_additive", 0.0, "additive Gaussian noise on the published "
+            "current, in its units: x' + noise_current_additive N(0, 1)", lower=0.0),
     Setting("seed", 0, "seed of the noise", lower=0, read_only=True),
     Setting("wait_for_subscribers", 0, "hold the first step until this many subscribers of "
             "the charge samples have matched", lower=0, read_only=True),
