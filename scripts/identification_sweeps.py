@@ -22,7 +22,7 @@ from pidoc_ros.core import weak_form
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import CHANNELS, least_squares_mu
 from pidoc_ros.core.inverse import IdentifyFit
-from pidoc_ros.core.plant import add_relative_noise, simulate
+from pidoc_ros.core.plant import add_noise, simulate
 from pidoc_ros.core.text import markdown_row, markdown_table
 from pidoc_ros.core.training import train
 from sim_node.lockstep import lockstep
@@ -93,8 +93,8 @@ def calibration_cases() -> list[tuple]:
         t, x, v = simulate(mu, 1.0, 0.0)
         for seed in range(100, 103):
             rng = np.random.default_rng(seed)
-            cases.append((mu, t, add_relative_noise(x, 0.05, rng),
-                          add_relative_noise(v, 0.05, rng), np.zeros_like(t)))
+            cases.append((mu, t, add_noise(x, 0.05, rng),
+                          add_noise(v, 0.05, rng), np.zeros_like(t)))
     return cases
 
 

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 from pidoc_ros.core.baselines import baseline_estimates
 from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings, parse_estimators
 from pidoc_ros.core.output_error import output_error_mu, replay
-from pidoc_ros.core.plant import add_relative_noise, simulate
+from pidoc_ros.core.plant import add_noise, simulate
 from pidoc_ros.core.weak_form import bump, dominant_period, held_force_integrals, weak_form_mu
 from sim_node.lockstep import lockstep
 
@@ -128,7 +128,7 @@ def test_the_baselines_figures_on_the_controlled_loop(case):
 
 def test_on_the_free_circuit_the_weak_form_and_output_error_beat_least_squares():
     t, x, v = simulate(MU, 1.0, 0.0)
-    noisy = add_relative_noise(x, 0.05, np.random.default_rng(1))
+    noisy = add_noise(x, 0.05, np.random.default_rng(1))
     results = baseline_estimates(t, noisy, v, np.zeros_like(t),
                                  IdentifySettings(identify_from="charge"))
     errors = {name: abs(results[name].mu - MU) / MU for name in results}
