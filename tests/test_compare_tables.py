@@ -28,18 +28,17 @@ def test_a_failed_seed_fails_its_row_with_the_reason():
     assert "| failed: seed 1: timed out |" in text
 
 
-def test_identification_rows_compare_both_estimators_per_seed():
-    def identified(seed, pinn, least_squares, wide):
+def test_identification_rows_compare_every_estimator_per_seed():
+    def identified(seed, pinn, least_squares, weak_form, output_error):
         return run("identify_charge_5", seed, 0.0, models={"0": {
-            "mu_pinn": pinn, "mu_least_squares": least_squares,
-            "mu_least_squares_standard_error": 0.02, "mu_pinn_residual_rms": 1.0}},
-            least_squares_wide={"mu": wide})
-    results = {"identify_charge_5": [identified(0, 1.515, 1.35, 1.503),
-                                     identified(1, 1.47, 1.365, 1.494)]}
+            "mu_pinn": pinn, "mu_least_squares": least_squares, "mu_weak_form": weak_form,
+            "mu_output_error": output_error, "mu_output_error_standard_error": 0.0015}})
+    results = {"identify_charge_5": [identified(0, 1.515, 1.35, 1.485, 1.5006),
+                                     identified(1, 1.47, 1.365, 1.491, 1.4997)]}
     text = tables_text(list(compare.ROWS.values()), results, 1.5)
     assert "### Identification" in text and "### Control" not in text
     line = next(line for line in text.splitlines() if line.startswith("| charge alone, 5%"))
-    # |mu_hat - mu| / mu: least squares 10% and 9%, the wide filter 0.2% and 0.4%, the
-    # network 1% and 2%
-    assert "| 9.5% (9-10) |" in line and "| 0.3% (0.2-0.4) |" in line
-    assert "| 1.5% (1-2) |" in line
+    # |mu_hat - mu| / mu: the network 1% and 2%, least squares 10% and 9%, the weak form 1%
+    # and 0.6%, output error 0.04% and 0.02%; output error's standard error 0.1% of mu
+    assert line.split(" | ")[1:] == ["1.5% (1-2)", "9.5% (9-10)", "0.8% (0.6-1)",
+                                     "0.03% (0.02-0.04)", "0.1% (0.1-0.1) |"]

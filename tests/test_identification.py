@@ -10,7 +10,6 @@ from test_network import autograd_derivatives
 
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import (
-    correlated_sum_spread,
     forcing_at_samples,
     least_squares_mu,
 )
@@ -142,7 +141,6 @@ def test_least_squares_is_exact_on_a_closed_form_trajectory(identify_from, toler
     np.testing.assert_allclose(forcing_at_samples(effort)[:-1], u[:-1], atol=1e-9)
     estimate = least_squares_mu(t, x, x_dot, effort, identify_from, savgol_window=21)
     assert estimate.mu == pytest.approx(MU, rel=tolerance)
-    assert estimate.standard_error < 2 * tolerance
     assert estimate.residual_rms < 20 * tolerance
 
 
@@ -161,22 +159,7 @@ def test_least_squares_is_the_normal_equation():
     expected = (phi[inner] @ y[inner]) / (phi[inner] @ phi[inner])
     estimate = least_squares_mu(t, x, x_dot, effort, "charge", savgol_window=21)
     assert estimate.mu == pytest.approx(expected, rel=1e-9)
-    residual = y[inner] - expected * phi[inner]
-    assert estimate.standard_error == pytest.approx(
-        correlated_sum_spread(phi[inner] * residual, 21) / (phi[inner] @ phi[inner]), rel=1e-9)
-
-
-def test_the_correlated_spread_is_the_newey_west_double_sum():
-    """sum_k sum_l w(|k - l|) z_k z_l with Bartlett weights w(j) = 1 - j / (L + 1) for
-    j <= L, over the centred terms; with no lags, the independent terms' own spread."""
-    z = np.random.default_rng(3).normal(size=40)
-    centred = z - z.mean()
-    lags = 5
-    lag = np.abs(np.subtract.outer(np.arange(40), np.arange(40)))
-    weights = np.where(lag <= lags, 1.0 - lag / (lags + 1), 0.0)
-    assert correlated_sum_spread(z, lags) == pytest.approx(
-        math.sqrt(centred @ weights @ centred), rel=1e-12)
-    assert correlated_sum_spread(z, 0) == pytest.approx(math.sqrt(centred @ centred), rel=1e-12)
+    assert math.isnan(estimate.standard_error)
 
 
 @pytest.mark.parametrize("bad, message", [

@@ -54,8 +54,11 @@ def test_each_window_goes_out_by_the_baselines_first_then_whole_with_the_network
             assert abs(float(values["mu_weak_form"]) - MU) / MU < 1e-4, values
             assert abs(float(values["mu_output_error"]) - MU) / MU < 1e-4, values
             assert abs(float(values["mu_pinn"]) - MU) / MU < 0.1, values
+            # output error states a standard error; the others none (it would not hold)
+            assert float(values["mu_output_error_standard_error"]) > 0
+            for name in ("least_squares", "weak_form", "pinn"):
+                assert values[f"mu_{name}_standard_error"] == "nan", name
             for name in ("least_squares", "weak_form", "output_error"):
-                assert float(values[f"mu_{name}_standard_error"]) > 0, name
                 assert values[f"mu_{name}_stop_reason"], name
             assert math.isfinite(float(values["mu_pinn_residual_rms"]))
             assert values["mu_pinn_stop_reason"]

@@ -32,7 +32,7 @@ import numpy as np
 
 from pidoc_ros.core.config import SETTINGS
 from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
-from pidoc_ros.core.identification import BASELINES, least_squares_mu
+from pidoc_ros.core.identification import BASELINES
 from pidoc_ros.core.plant import PAPER_DT
 from pidoc_ros.lifecycle import ExitCode, stop_on_signals
 from pidoc_ros.paper.cluster import Cluster, ClusterError
@@ -45,7 +45,6 @@ from .processes import Child, chosen_domain, start, stop_all
 
 AMPLITUDE = 2.0
 POLL_S = 0.2
-WIDE_SAVGOL_WINDOW = 101
 LOCAL_JOBS = 2
 CLUSTER_FIRST_DOMAIN = 101           # past the test suite's 10-99 (tests/conftest.py)
 LAST_ROS_DOMAIN = 232                # the highest ROS_DOMAIN_ID Fast DDS takes on Linux
@@ -242,7 +241,6 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     spec = loop_spec(row, args)
     run = run_loop(spec, out, args.domain_id, stopping.is_set)
     episodes = run.episodes if row.episodes == 0 else run.episodes[1:]
-    wide = _least_squares_wide(row, run.episodes)
     write_whole(out / "result.json", lambda path: path.write_text(to_json({
         "row": row.name, "label": row.label, "seed": args.seed, "outcome": run.outcome,
         "directory": str(out.relative_to(args.output_dir)),
@@ -253,7 +251,6 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
                                   AMPLITUDE)
         if row.table == "adaptive" and run.episodes else [],
         "models": run.models, "drift_applied_at_s": run.drift_applied_at,
-        "least_squares_wide": wide,
         "training": [episode.training for episode in run.episodes if episode.training]})))
     np.savez(out / "episodes.npz", **{f"{name}_{episode.index}": getattr(episode, name)
                                       for episode in run.episodes
@@ -264,18 +261,6 @@ def run_row(row: Row, args: argparse.Namespace) -> int:
     if stopping.is_set():
         return ExitCode.INTERRUPTED
     return ExitCode.OK if run.ok else ExitCode.FAILED
-
-
-def _least_squares_wide(row: Row, episodes) -> dict | None:
-    """For an identification row, least squares again on the samples pidoc had, with the
-    wider filter that wins from the charge alone under noise (docs/identification.md)."""
-    if row.table != "identification" or not episodes:
-        return None
-    e = episodes[0]
-    estimate = least_squares_mu(e.t, e.x, e.x_dot, e.effort, row.pidoc["identify_from"],
-                                WIDE_SAVGOL_WINDOW)
-    return {"savgol_window": WIDE_SAVGOL_WINDOW, "mu": estimate.mu,
-            "standard_error": estimate.standard_error}
 
 
 def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain: int,

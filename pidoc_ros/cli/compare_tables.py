@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pidoc_ros.core.identification import ESTIMATOR_NAMES, ESTIMATORS
 from pidoc_ros.core.text import cell, markdown_row, markdown_table
 
 AMPLITUDE = 2.0
@@ -101,7 +102,8 @@ def _model(runs: list[dict], window, key: str) -> np.ndarray:
 
 
 def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str]:
-    header = ["row", "window", "t (s)", "plant mu", "network's mu_hat", "least squares' mu_hat",
+    header = ["row", "window", "t (s)", "plant mu",
+              *(f"{ESTIMATOR_NAMES[name]}'s mu_hat" for name in ESTIMATORS),
               "plant RMSE vs Lam sin t / Lam", "on the true state / Lam"]
     lines = markdown_table(header, [])
     for runs, first, figures in _entries(results, names, "windows", lines, len(header)):
@@ -113,8 +115,7 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
             else ""
         lines.append(markdown_row([
             _label(runs) + taken, str(window), f"{first['t_start_s']:.1f}-{first['t_end_s']:.1f}",
-            mu, _spread(_model(runs, window, "mu_pinn"), ".5g"),
-            _spread(_model(runs, window, "mu_least_squares"), ".5g"),
+            mu, *(_spread(_model(runs, window, f"mu_{name}"), ".5g") for name in ESTIMATORS),
             _percent(_values(figures, "plant_rmse_x"), AMPLITUDE),
             _percent(_values(figures, "true_plant_rmse_x"), AMPLITUDE)]))
     return lines
@@ -122,23 +123,21 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
 
 def identification_lines(results: dict[str, list[dict]], names: list[str],
                          plant_mu: float) -> list[str]:
-    header = ["measured, noise on each", "least squares: abs(mu_hat - mu) / mu",
-              "its standard error", "least squares, 101-sample filter",
-              "network: abs(mu_hat - mu) / mu", "its residual RMS"]
+    """abs(mu_hat - mu) / mu of each estimator on the window pidoc had, as pidoc/model gave
+    it, and output error's standard error (the only one stated)."""
+    header = ["measured, noise on each", *(f"{ESTIMATOR_NAMES[name]}: abs(mu_hat - mu) / mu"
+                                          for name in ESTIMATORS),
+              "output error's standard error / mu"]
     lines = markdown_table(header, [])
     for name in names:
         runs = results[name]
         if (failed := _failed_row(runs, len(header))) is not None:
             lines.append(markdown_row(failed))
             continue
-        pinn, least_squares = (_model(runs, 0, key) for key in ("mu_pinn", "mu_least_squares"))
-        wide = np.array([run["least_squares_wide"]["mu"] for run in runs])
         lines.append(markdown_row([
-            _label(runs), _percent(np.abs(least_squares - plant_mu), plant_mu),
-            _median(_model(runs, 0, "mu_least_squares_standard_error"), ".2g"),
-            _percent(np.abs(wide - plant_mu), plant_mu),
-            _percent(np.abs(pinn - plant_mu), plant_mu),
-            _median(_model(runs, 0, "mu_pinn_residual_rms"), ".2g")]))
+            _label(runs), *(_percent(np.abs(_model(runs, 0, f"mu_{e}") - plant_mu), plant_mu)
+                            for e in ESTIMATORS),
+            _percent(_model(runs, 0, "mu_output_error_standard_error"), plant_mu)]))
     return lines
 
 

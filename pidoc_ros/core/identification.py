@@ -20,6 +20,8 @@ CHANNELS = ("charge_and_current", "charge")
 # the network, then the textbook baselines (`baselines`), each published under its name
 ESTIMATORS = ("pinn", "least_squares", "weak_form", "output_error")
 BASELINES = ESTIMATORS[1:]
+ESTIMATOR_NAMES = {"pinn": "network", "least_squares": "least squares",
+                   "weak_form": "weak form", "output_error": "output error"}
 # 51 samples (0.5 s at the paper's dt, a twelfth of the period). No one window is best: a
 # wider one smooths noise better but bends its cubics round the circuit's sharp turns. On
 # the controlled circuit 101 samples cut the error from the charge alone at 5% noise from 9%
@@ -58,7 +60,7 @@ def parse_estimators(text: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class Estimate:
     mu: float
-    standard_error: float      # of mu, one sigma; nan where the estimator states none
+    standard_error: float      # of mu, one sigma; nan where it would not hold (`fit_linear_in_mu`)
     residual_rms: float        # RMS of the plant's residual at the estimate (each says which)
     stop_reason: str           # why the estimator stopped: its optimiser's word, or "solved"
     seconds: float = math.nan  # what it took on this window
@@ -93,17 +95,6 @@ def forcing_at_samples(effort) -> np.ndarray:
     return u
 
 
-def correlated_sum_spread(terms: np.ndarray, lags: int) -> float:
-    """The standard deviation of sum(terms) when each term is correlated with its neighbours up
-    to `lags` apart (Newey-West, Bartlett weights): the residuals of a filtered or integrated
-    signal are, and the textbook variance, which takes them as independent, understates it."""
-    terms = np.asarray(terms, dtype=float) - np.mean(terms)
-    total = float(terms @ terms)
-    for lag in range(1, min(lags, terms.size - 1) + 1):
-        total += 2.0 * (1.0 - lag / (lags + 1)) * float(terms[lag:] @ terms[:-lag])
-    return math.sqrt(max(total, 0.0))
-
-
 def least_squares_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
                      savgol_window: int = SAVGOL_WINDOW) -> Estimate:
     """mu by least squares over one window of samples (t, x, x', effort); x' is not read
@@ -134,19 +125,18 @@ def least_squares_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
     inner = slice(savgol_window // 2, t.size - savgol_window // 2)
     phi = ((1.0 - position * position) * velocity)[inner]
     y = (acceleration + position - u)[inner]
-    # the filters correlate the residuals over their window
-    mu, spread, residual = fit_linear_in_mu(phi, y, savgol_window)
-    return Estimate(mu, spread, float(np.sqrt(np.mean(residual ** 2))), "solved")
+    mu, residual = fit_linear_in_mu(phi, y)
+    return Estimate(mu, math.nan, float(np.sqrt(np.mean(residual ** 2))), "solved")
 
 
-def fit_linear_in_mu(regressor: np.ndarray, target: np.ndarray, correlated_over: int
-                     ) -> tuple[float, float, np.ndarray]:
-    """target = mu regressor by least squares: mu, its standard error with the residuals
-    correlated over `correlated_over` neighbours, and the residuals."""
+def fit_linear_in_mu(regressor: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray]:
+    """target = mu regressor by least squares: mu and the residuals. No standard error: the
+    noise sits inside the regressor (its derivatives, or x^3), so the estimate's error is a
+    bias that the residuals' spread does not show (docs/identification.md measures it)."""
     gram = float(regressor @ regressor)
     if not gram > 0.0:
         raise ValueError("the window does not excite the damping term (1 - x^2) x': "
                          "mu cannot be identified from it")
     mu = float(regressor @ target) / gram
     residual = target - mu * regressor
-    return mu, correlated_sum_spread(regressor * residual, correlated_over) / gram, residual
+    return mu, residual

@@ -14,6 +14,8 @@ fail. The force is integrated as it was applied: held over each step (`held_forc
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .identification import CHANNELS, Estimate, check_channel, check_effort, fit_linear_in_mu
@@ -100,6 +102,6 @@ def weak_form_mu(t, x, x_dot, effort, identify_from: str = CHANNELS[0],
             y.append(weights @ (phi * position - d_phi * velocity) - forced)
             g.append(weights @ (phi * (1.0 - position ** 2) * velocity))
     # neighbouring test functions overlap, and so share their samples' noise
-    mu, spread, residual = fit_linear_in_mu(np.array(g), np.array(y), TEST_FUNCTION_STRIDE)
-    return Estimate(mu, spread, float(np.sqrt(np.mean((residual / (weights @ phi)) ** 2))),
+    mu, residual = fit_linear_in_mu(np.array(g), np.array(y))
+    return Estimate(mu, math.nan, float(np.sqrt(np.mean((residual / (weights @ phi)) ** 2))),
                     "solved")
