@@ -24,6 +24,12 @@ class Loop:
     effort: np.ndarray         # the force over the step that led to each sample
 
 
+def drift_from(at_s: float, mu: float, dt: float) -> tuple[int, float]:
+    """A drift set after the sample at `at_s` (`pidoc-compare`'s rows): `lockstep`'s (k, mu),
+    the plant's mu from the step to the next sample on."""
+    return round(at_s / dt) + 1, mu
+
+
 def stamp_seconds(seconds: float) -> float:
     total = to_nanoseconds(seconds)
     return total // NANO + (total % NANO) * 1e-9

@@ -246,7 +246,7 @@ def test_the_optimizer_reaches_the_runs_settings_and_pidocs_parameters():
     assert reproduce.base_config(args).optimizer == "lbfgs"
     assert "--optimizer lbfgs" in reproduce.command_line(args)
     args = compare.build_parser().parse_args(["--optimizer", "lbfgs"])
-    for row in ("pidoc_paper", "identify_both_0"):
+    for row in ("pidoc_paper", "mismatch_pinn"):
         assert compare.loop_spec(compare.ROWS[row], args).pidoc["optimizer"] == "lbfgs"
     arguments = compare._row_arguments(compare.ROWS["pidoc_paper"], 0, args)
     assert arguments[arguments.index("--optimizer") + 1] == "lbfgs"

@@ -9,6 +9,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph import Listener, listening, start_node, statuses, stop_cleanly
 from sensor_msgs.msg import JointState
 
+from pidoc_ros.core.baselines import baseline_estimates
+from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, RESULT_READER_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import seconds, to_time
@@ -111,6 +113,13 @@ def test_a_diverging_window_publishes_nothing_and_the_next_is_identified(listene
         messages = listener.wait_for(lambda m: len(complete(m)) >= 1, 60,
                                      "the next window's model")
         assert complete(messages)[0].header.frame_id == "window_1"
+        # the node's baselines are the core's on the samples it was sent, to the last bit
+        expected = baseline_estimates(
+            np.array([seconds(to_time(time)) for time in t[window:]]), x[window:], v[window:],
+            np.zeros(window), IdentifySettings(savgol_window=11))
+        whole = model_values(complete(messages)[0])
+        assert {name: whole[f"mu_{name}"] for name in expected} == \
+            {name: repr(estimate.mu) for name, estimate in expected.items()}
         # the diverged window's baselines went out, each with why it has no estimate
         diverged = [model_values(m) for m in messages["/pidoc/model"]
                     if m.header.frame_id == "window_0"]

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from pidoc_ros.cli import compare
-from pidoc_ros.core.identification import least_squares_mu
 from pidoc_ros.core.metrics import plant_tracking
-from sim_node.lockstep import lockstep
+from sim_node.lockstep import drift_from, lockstep
 
 AMPLITUDE = 2.0
 
@@ -25,9 +24,7 @@ def row_loop(name: str, mu_model=None):
     spec = compare.loop_spec(compare.ROWS[name], compare.build_parser().parse_args([]))
     sim, controller = spec.sim, spec.controller
     assert (sim["x0"], sim["v0"], sim["lockstep"]) == (1.0, 0.0, True)    # lockstep's
-    # the drift from the step after the given time: to the next sample on
-    drift = None if spec.drift is None else (round(spec.drift[0] / sim["dt"]) + 1,
-                                             spec.drift[1])
+    drift = None if spec.drift is None else drift_from(*spec.drift, sim["dt"])
     loop = lockstep(sim["mu"], spec.samples, noise=sim["noise"],
                     noise_current=sim.get("noise_current", 0.0), law=controller["law"],
                     amplitude=controller["amplitude"], dt=sim["dt"], drift=drift,
@@ -74,76 +71,6 @@ def test_the_mismatch_rows_keep_mu_model_at_1(row):
     spec, _ = row_loop(row)
     assert spec.controller["mu_model"] == 1.0 and "mu_source" not in spec.controller
     assert (spec.drift[1] if spec.drift else spec.sim["mu"]) == compare.PLANT_MU
-
-
-# docs/closed_loop.md's learning table, the rows with mu_model = 1: by window (%), and
-# windows 1-2
-def test_the_mismatch_row_with_mu_model_1_stays_off_by_window():
-    _, loop = row_loop("mismatch_parameter")
-    assert by_window(loop, 1000) == pytest.approx([1.06, 0.991, 1.02], rel=0.01)
-    assert percent_of_lam(loop, span=slice(1000, None)) == pytest.approx(1.01, rel=0.01)
-
-
-def test_the_drift_row_with_mu_model_1_goes_off_after_the_step():
-    _, loop = row_loop("drift_parameter")
-    assert by_window(loop, 1000) == pytest.approx([0.0302, 0.032, 0.031, 1.0, 1.02, 1.01],
-                                                  rel=0.01)
-
-
-@pytest.mark.parametrize("identify_from, noise, median, low, high", [
-    ("charge_and_current", 0.0, 0.0143, 0.0143, 0.0143),
-    ("charge_and_current", 0.01, 0.0804, 0.00125, 0.222),
-    ("charge_and_current", 0.05, 0.371, 0.0420, 1.05),
-    ("charge", 0.0, 0.109, 0.109, 0.109),
-    ("charge", 0.01, 0.301, 0.165, 0.505),
-    ("charge", 0.05, 9.25, 7.54, 12.6),
-])
-def test_least_squares_identification_rows(identify_from, noise, median, low, high):
-    """The identification table's least squares (docs/identification.md) over its 5 seeds
-    (each its own noise)."""
-    errors = []
-    for seed in range(5):
-        loop = lockstep(1.5, noise=noise, noise_current=noise, seed=seed)
-        estimate = least_squares_mu(loop.t, loop.x, loop.x_dot, loop.effort, identify_from)
-        errors.append(100 * abs(estimate.mu - 1.5) / 1.5)
-    assert [np.median(errors), min(errors), max(errors)] == pytest.approx(
-        [median, low, high], rel=0.01)
-
-
-def adapting_to_least_squares(window: int, estimates: list[float]):
-    """mu_source = least_squares: each window's estimate answers from the window's last
-    sample on (the controller holds that answer until the model comes)."""
-    def mu_model(k, loop):
-        if (k + 1) % window == 0:
-            span = slice(k + 1 - window, k + 1)
-            estimates.append(least_squares_mu(loop.t[span], loop.x[span], loop.x_dot[span],
-                                              loop.effort[span]).mu)
-        return estimates[-1] if estimates else 1.0
-    return mu_model
-
-
-def by_window(loop, window: int) -> list[float]:
-    return [percent_of_lam(loop, span=slice(k * window, (k + 1) * window))
-            for k in range(loop.t.size // window)]
-
-
-def test_the_mismatch_row_with_least_squares_adapts_window_by_window():
-    estimates = []
-    _, loop = row_loop("mismatch_least_squares", adapting_to_least_squares(1000, estimates))
-    assert estimates == pytest.approx([1.49973, 1.49982, 1.49982], abs=5e-6)
-    assert by_window(loop, 1000) == pytest.approx([1.06, 0.144, 0.0461], rel=0.01)
-    assert percent_of_lam(loop, span=slice(1000, None)) == pytest.approx(0.1068, rel=0.01)
-
-
-def test_the_drift_row_with_least_squares_recovers_two_windows_after_the_step():
-    """mu 1 -> 1.5 from the step after t = 30 s, the sample the loop is held at."""
-    estimates = []
-    _, loop = row_loop("drift_least_squares", adapting_to_least_squares(1000, estimates))
-    assert estimates == pytest.approx([0.99982, 0.99988, 0.99988, 1.4998, 1.4998, 1.4998],
-                                      abs=5e-5)
-    assert by_window(loop, 1000) == pytest.approx([0.0302, 0.032, 0.031, 1.00, 0.216, 0.0471],
-                                                  rel=0.01)
-    assert percent_of_lam(loop, span=slice(1000, None)) == pytest.approx(0.459, rel=0.01)
 
 
 def test_the_in_process_loop_is_the_graphs(tmp_path):

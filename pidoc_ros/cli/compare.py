@@ -4,9 +4,10 @@ Every row is a graph of its own (vdp_sim, vdp_controller, and for the rows with 
 pidoc), in lock-step unless the row says otherwise, on the same plant (mu = 1, I = (1, 0),
 Lam = 2, the benchmark's dt): the plant's RMSE against Lam sin t over t >= 2 pi of each
 episode, on the measured and on the true state, its largest error there, its RMSE against
-the row's own reference, the force, and what the loop counted. Three tables (`tables`):
-control (references and laws), learning the plant (the controller's mu from a parameter, or
-identified per window, on a plant whose mu is off or drifts), and identification accuracy.
+the row's own reference, the force, and what the loop counted. Two tables (`tables`):
+control (references and laws), and learning the plant (the controller's mu from a parameter,
+or identified per window, on a plant whose mu is off or drifts). The identification accuracy
+of every estimator is `pidoc-identify`'s, in one process on the same loop.
 A row with a network runs once per seed (`--seeds`). Runs go `--jobs` at a time in separate
 domains (a row whose figures depend on CPU load runs alone), or as tasks on a Dask cluster
 (`--scheduler`, docs/cluster.md), each graph on its worker's host in a domain of its own.
@@ -62,8 +63,9 @@ class Row:
     alone: bool = False                                  # its figures depend on CPU load
     episodes: int = 0                                    # controlled episodes after episode 0
     samples: int | None = None                           # per episode; None: --samples
-    drift: float | None = None     # the plant's mu from the episode's second half on
-    table: str = "control"                               # control, adaptive, identification
+    drift: float | None = None     # the plant's mu from the step after sample `drift_at` on
+    drift_at: float = 0.5          # as a fraction of the episode: its first half's last sample
+    table: str = "control"                               # control, adaptive
 
     @property
     def seeded(self) -> bool:
@@ -73,9 +75,10 @@ class Row:
 
 
 FOLLOW_PIDOC = {"reference": "trajectory"}
-PLANT_MU = 1.5                       # the mismatch, drift and identification rows' plant
+PLANT_MU = 1.5                       # the mismatch and drift rows' plant
 ADAPT_WINDOWS = 3                    # identified windows per --samples in the learning rows
 IDENTIFY = {"objective": "identify", "layers": 3, "neurons": 30}     # max_iter: its own flag
+ADAPT_SOURCES = ("parameter", "least_squares", "output_error", "pinn")
 
 
 def _adaptive(name: str, label: str, source: str, **row) -> Row:
@@ -87,14 +90,6 @@ def _adaptive(name: str, label: str, source: str, **row) -> Row:
         return Row(name, f"{label}, mu_model = 1", table="adaptive", **row)
     return Row(name, f"{label}, mu_source = {source}", table="adaptive",
                controller={"mu_source": source}, pidoc=IDENTIFY, **row)
-
-
-def _identification(channels: str, noise: float) -> Row:
-    measured = "charge and current" if channels == "charge_and_current" else "charge alone"
-    return Row(f"identify_{'both' if channels == 'charge_and_current' else 'charge'}_"
-               f"{100 * noise:.0f}", f"{measured}, {100 * noise:g}% noise",
-               sim={"mu": PLANT_MU, "noise": noise, "noise_current": noise},
-               pidoc={**IDENTIFY, "identify_from": channels}, table="identification")
 
 
 ROWS = {row.name: row for row in (
@@ -121,11 +116,12 @@ ROWS = {row.name: row for row in (
     Row("free_running", "no lock-step, real_time_factor 1: desired + feedback_linearization",
         sim={"lockstep": False, "real_time_factor": 1.0}, alone=True),
     *(_adaptive(f"mismatch_{source}", "plant mu = 1.5", source, sim={"mu": PLANT_MU})
-      for source in ("parameter", "least_squares", "pinn")),
+      for source in ADAPT_SOURCES),
     *(_adaptive(f"drift_{source}", "plant mu 1 -> 1.5 at t = 30 s", source, samples=6000,
-                drift=PLANT_MU) for source in ("parameter", "least_squares", "pinn")),
-    *(_identification(channels, noise) for channels in ("charge_and_current", "charge")
-      for noise in (0.0, 0.01, 0.05)),
+                drift=PLANT_MU) for source in ADAPT_SOURCES),
+    # the step inside a window (20-30 s at the defaults): that window holds two plants
+    *(_adaptive(f"drift_inside_{source}", "plant mu 1 -> 1.5 at t = 25 s", source,
+                samples=6000, drift=PLANT_MU, drift_at=25 / 60) for source in ADAPT_SOURCES),
 )}
 
 
@@ -207,8 +203,6 @@ def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
     controller = {"law": "feedback_linearization", "reference": "desired",
                   "amplitude": AMPLITUDE, "mu_model": 1.0, **row.controller}
     pidoc = None
-    if row.table == "identification":
-        sim["seed"] = args.seed          # each seed a noise of its own, for both estimators
     if row.pidoc is not None:
         identifying = row.pidoc.get("objective") == "identify"
         pidoc = {"amplitude": AMPLITUDE, "window": samples, "hop": samples,
@@ -222,9 +216,11 @@ def loop_spec(row: Row, args: argparse.Namespace) -> LoopSpec:
         controller.update(wait_for_model=window, model_wait_timeout=MODEL_WAIT_S)
         sim["lockstep_timeout"] = MODEL_WAIT_S
     episodes = (args.episodes or row.episodes) if row.episodes else 0
-    # the new mu from the step after the last sample of the first half (t = 30 s at the
-    # defaults), so that the identified windows either side of it see one plant each
-    drift = None if row.drift is None else ((samples // 2 - 1) * PAPER_DT, row.drift)
+    # the new mu from the step after sample `drift_at` of the episode: the first half's last
+    # (t = 30 s at the defaults), so that the windows either side of it see one plant each,
+    # or one inside a window
+    drift = None if row.drift is None else \
+        ((round(samples * row.drift_at) - 1) * PAPER_DT, row.drift)
     return LoopSpec(sim, controller, samples, episodes=episodes, pidoc=pidoc, drift=drift)
 
 
@@ -477,7 +473,7 @@ def main(argv=None) -> int:
     results = {row.name: [_result(row, seed, args.output_dir) for seed in
                           sorted(seed for name, seed in codes if name == row.name)]
                for row in rows if any(name == row.name for name, _ in codes)}
-    text = tables_text(rows, results, PLANT_MU)
+    text = tables_text(rows, results)
     print("\n" + text)
     command = "pidoc-compare " + " ".join(argv if argv is not None else sys.argv[1:])
     write_whole(args.output_dir / "table.md", lambda path: path.write_text(

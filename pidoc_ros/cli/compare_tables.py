@@ -1,8 +1,8 @@
 """`pidoc-compare`'s tables and figure, from the runs' results (`compare.run_row`).
 
 A row with a network ran once per seed: its figures are the median over the seeds, with the
-min-max beside the headline ones. Three tables: control (every reference and law, per
-episode), learning the plant (per identified window), identification accuracy.
+min-max beside the headline ones. Two tables: control (every reference and law, per
+episode), and learning the plant (per identified window).
 """
 from __future__ import annotations
 
@@ -121,30 +121,10 @@ def adaptive_lines(results: dict[str, list[dict]], names: list[str]) -> list[str
     return lines
 
 
-def identification_lines(results: dict[str, list[dict]], names: list[str],
-                         plant_mu: float) -> list[str]:
-    """abs(mu_hat - mu) / mu of each estimator on the window pidoc had, as pidoc/model gave
-    it, and output error's standard error (the only one stated)."""
-    header = ["measured, noise on each", *(f"{ESTIMATOR_NAMES[name]}: abs(mu_hat - mu) / mu"
-                                          for name in ESTIMATORS),
-              "output error's standard error / mu"]
-    lines = markdown_table(header, [])
-    for name in names:
-        runs = results[name]
-        if (failed := _failed_row(runs, len(header))) is not None:
-            lines.append(markdown_row(failed))
-            continue
-        lines.append(markdown_row([
-            _label(runs), *(_percent(np.abs(_model(runs, 0, f"mu_{e}") - plant_mu), plant_mu)
-                            for e in ESTIMATORS),
-            _percent(_model(runs, 0, "mu_output_error_standard_error"), plant_mu)]))
-    return lines
-
-
-def tables_text(rows, results: dict[str, list[dict]], plant_mu: float) -> str:
-    """The three tables as markdown, each under a heading, for the rows that ran."""
+def tables_text(rows, results: dict[str, list[dict]]) -> str:
+    """The tables as markdown, each under a heading, for the rows that ran."""
     by_table = {table: [row.name for row in rows if row.table == table and row.name in results]
-                for table in ("control", "adaptive", "identification")}
+                for table in ("control", "adaptive")}
     parts = []
     if by_table["control"]:
         parts += ["### Control: references and laws (plant figures over t >= 2 pi of each "
@@ -153,10 +133,6 @@ def tables_text(rows, results: dict[str, list[dict]], plant_mu: float) -> str:
         parts += ["### Learning the plant: per identified window (t >= 2 pi), window '1 on' "
                   "is all of the episode after window 0", "",
                   *adaptive_lines(results, by_table["adaptive"]), ""]
-    if by_table["identification"]:
-        parts += [f"### Identification: one window of 3000 samples, plant mu = {plant_mu:g}, "
-                  "feedback linearisation with mu_model = 1 following Lam sin t", "",
-                  *identification_lines(results, by_table["identification"], plant_mu), ""]
     return "\n".join(parts).rstrip()
 
 

@@ -22,6 +22,7 @@ settings ran on others (scripts/identification_sweeps.py).
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -48,7 +49,7 @@ from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.core.text import markdown_table
 from pidoc_ros.lifecycle import ExitCode, ignore_stop_signals, stop_on_signals
 from pidoc_ros.ros import tables
-from sim_node.lockstep import Loop, lockstep
+from sim_node.lockstep import Loop, drift_from, lockstep
 
 from .flags import OneLineParser
 
@@ -83,26 +84,31 @@ class Case:
 
 @dataclass(frozen=True)
 class AdaptiveRow:
-    """One plant of the adaptive table: `drift` (k, mu), the plant's mu from the step to
-    sample k on, as `lockstep` takes it."""
+    """One plant of the adaptive table: pidoc-compare's rows `<name>_<mu_source>`, whose
+    settings it takes."""
     name: str
     label: str
-    samples: int
-    start_mu: float
-    drift: tuple[int, float] | None = None
+
+    @functools.cached_property
+    def loop(self) -> tuple[float, int, tuple[int, float] | None]:
+        """The plant's mu, the samples and the drift, as `lockstep` takes them."""
+        from .compare import ROWS, build_parser, loop_spec
+
+        spec = loop_spec(ROWS[f"{self.name}_parameter"], build_parser().parse_args([]))
+        dt = spec.sim["dt"]
+        return spec.sim["mu"], spec.samples, \
+            None if spec.drift is None else drift_from(*spec.drift, dt)
 
     def true_mu(self, k: int) -> float:
         """The plant's mu over the step after sample k."""
-        return self.drift[1] if self.drift is not None and k + 1 >= self.drift[0] \
-            else self.start_mu
+        start_mu, _, drift = self.loop
+        return drift[1] if drift is not None and k + 1 >= drift[0] else start_mu
 
 
 ADAPTIVE_ROWS = (
-    AdaptiveRow("mismatch", "plant mu 1.5, mu_model 1 until the first estimate", 3000, PLANT_MU),
-    AdaptiveRow("drift_at_boundary", "plant mu 1 -> 1.5 after t = 29.99 s (a window's end)",
-                6000, 1.0, (3000, PLANT_MU)),
-    AdaptiveRow("drift_inside", "plant mu 1 -> 1.5 after t = 24.99 s (inside window 2)",
-                6000, 1.0, (2500, PLANT_MU)),
+    AdaptiveRow("mismatch", "plant mu 1.5, mu_model 1 until the first estimate"),
+    AdaptiveRow("drift", "plant mu 1 -> 1.5 after t = 29.99 s (a window's end)"),
+    AdaptiveRow("drift_inside", "plant mu 1 -> 1.5 after t = 24.99 s (inside window 2)"),
 )
 
 
@@ -156,10 +162,11 @@ def adaptive_result(row: AdaptiveRow, source: str) -> dict:
                     model_problem(m["mu"], MODEL_MU_LIMIT) is None]
         return accepted[-1] if accepted else 1.0
 
-    loop = lockstep(row.start_mu, row.samples, law="feedback_linearization",
-                    mu_model=mu_model, drift=row.drift)
+    start_mu, samples, drift = row.loop
+    loop = lockstep(start_mu, samples, law="feedback_linearization", mu_model=mu_model,
+                    drift=drift)
     windows = []
-    for index in range(row.samples // ADAPT_WINDOW):
+    for index in range(samples // ADAPT_WINDOW):
         span = slice(index * ADAPT_WINDOW, (index + 1) * ADAPT_WINDOW)
         figures = plant_tracking(loop.t[span], loop.x_true[span], loop.effort[span], AMPLITUDE)
         windows.append({"window": index, "t_start_s": float(loop.t[span][0]),
@@ -191,15 +198,29 @@ def accuracy_lines(results: list[dict], estimators: tuple[str, ...]) -> list[str
         case = result["case"]
         groups.setdefault((case["plant"], case["samples"]), {}).setdefault(
             (case["identify_from"], case["noise"]), []).append(result)
+    stating = [e for e in estimators if _stated(results, e)]
     for (plant, samples), rows in groups.items():
         lines += ["", f"#### {plant}, {samples} samples ({samples / 100:g} s)", ""]
         lines += markdown_table(
             ["measured", "noise / Lam", *(f"{ESTIMATOR_NAMES[e]}: abs(mu_hat - mu) / mu"
-                                          for e in estimators)],
+                                          for e in estimators),
+             *(f"{ESTIMATOR_NAMES[e]}: one sigma holds mu" for e in stating)],
             ([CHANNEL_WORDS[channels], f"{100 * noise:g}%",
-              *(_spread(_errors(runs, e)) for e in estimators)]
+              *(_spread(_errors(runs, e)) for e in estimators),
+              *(_held(_stated(runs, e)) for e in stating)]
              for (channels, noise), runs in rows.items()))
     return lines
+
+
+def _stated(results: list[dict], name: str) -> list[dict]:
+    """The estimates of `name` that state a standard error."""
+    return [r["estimates"][name] for r in results
+            if math.isfinite(r["estimates"].get(name, {}).get("standard_error", math.nan))]
+
+
+def _held(stated: list[dict]) -> str:
+    held = sum(abs(e["mu"] - PLANT_MU) <= e["standard_error"] for e in stated)
+    return f"{held}/{len(stated)}"
 
 
 def cost_lines(results: list[dict], estimators: tuple[str, ...]) -> list[str]:
@@ -210,14 +231,13 @@ def cost_lines(results: list[dict], estimators: tuple[str, ...]) -> list[str]:
     for name in estimators:
         found = [(r["case"]["samples"], r["estimates"][name]) for r in results
                  if "mu" in r["estimates"].get(name, {})]
-        stated = [e for _, e in found if math.isfinite(e["standard_error"])]
-        held = sum(abs(e["mu"] - PLANT_MU) <= e["standard_error"] for e in stated)
+        stated = _stated(results, name)
         seconds = {window: [e["seconds"] for samples, e in found if samples == window]
                    for window in WINDOWS}
         stops = sorted({e["stop_reason"] for _, e in found})
         rows.append([ESTIMATOR_NAMES[name],
                      *(f"{np.median(s):.3g}" if s else "-" for s in seconds.values()),
-                     f"{held}/{len(stated)}" if stated else "states none",
+                     _held(stated) if stated else "states none",
                      f"{len(results) - len(found)}", "; ".join(stops)])
     return lines + markdown_table(
         ["estimator", *(f"seconds, {w} samples (median)" for w in WINDOWS),
