@@ -1,6 +1,7 @@
-"""The textbook estimators against closed forms and against the simulator's own data: the weak
-form's test functions and integrals, output error's replay and its sensitivities, and each on
-the controlled and the free circuit at the figures docs/identification.md gives."""
+"""The textbook estimators against closed forms and against their own replays: the weak form's
+test functions and integrals, output error's replay and its sensitivities, and what each
+refuses. Their figures on the simulator's data are docs/identification.md's, pinned by
+tests/test_identify_table.py."""
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ from scipy.integrate import solve_ivp
 from pidoc_ros.core.baselines import baseline_estimates
 from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings, parse_estimators
 from pidoc_ros.core.output_error import output_error_mu, replay
-from pidoc_ros.core.plant import add_noise, simulate
+from pidoc_ros.core.plant import simulate
 from pidoc_ros.core.weak_form import bump, dominant_period, held_force_integrals, weak_form_mu
 from sim_node.lockstep import lockstep
 
@@ -100,40 +101,6 @@ def test_output_error_returns_mu_from_data_it_replays_itself():
 
 def controlled(noise, seed, samples=3000):
     return lockstep(MU, samples, noise=noise, noise_current=noise, seed=seed)
-
-
-# the baselines' figures on the controlled loop (plant 1.5 under feedback linearisation with
-# mu_model 1, 3000 samples, noise seed 0; docs/identification.md): |mu_hat - mu| / mu. Output
-# error's floor on clean data is the simulator's own integration error (LSODA at rtol 1e-6,
-# restarted at every step of the force: 0.014 in the charge after 30 s), not the estimator's
-CONTROLLED_SEED_0 = {
-    ("charge", 0.05): {"least_squares": 0.07829, "weak_form": 0.001111,
-                       "output_error": 0.0004247},
-    ("charge_and_current", 0.05): {"least_squares": 0.003708, "weak_form": 0.0009923,
-                                   "output_error": 0.0001786},
-    ("charge", 0.0): {"least_squares": 0.001093, "weak_form": 0.0001394,
-                      "output_error": 0.0004622},
-}
-
-
-@pytest.mark.parametrize("case", CONTROLLED_SEED_0)
-def test_the_baselines_figures_on_the_controlled_loop(case):
-    identify_from, noise = case
-    loop = controlled(noise, 0)
-    results = baseline_estimates(loop.t, loop.x, loop.x_dot, loop.effort,
-                                 IdentifySettings(identify_from=identify_from))
-    for name, expected in CONTROLLED_SEED_0[case].items():
-        assert abs(results[name].mu - MU) / MU == pytest.approx(expected, rel=1e-3), name
-
-
-def test_on_the_free_circuit_the_weak_form_and_output_error_beat_least_squares():
-    t, x, v = simulate(MU, 1.0, 0.0)
-    noisy = add_noise(x, 0.05, np.random.default_rng(1))
-    results = baseline_estimates(t, noisy, v, np.zeros_like(t),
-                                 IdentifySettings(identify_from="charge"))
-    errors = {name: abs(results[name].mu - MU) / MU for name in results}
-    assert errors == pytest.approx(
-        {"least_squares": 0.1363, "weak_form": 0.001149, "output_error": 0.0003699}, rel=1e-3)
 
 
 def test_a_window_with_a_sample_that_carries_no_force_is_refused_by_every_baseline():

@@ -27,10 +27,10 @@ BUMP_POWER = 4
 # test functions start every support / TEST_FUNCTION_STRIDE: each overlaps its neighbours
 TEST_FUNCTION_STRIDE = 4
 # The support, as a fraction of the charge's dominant period (read off the data by
-# `dominant_period`, never off the plant's mu). Chosen on calibration cases that are not the
-# reported ones (scripts/identification_sweeps.py --weak-form): wider supports average the
-# noise better and narrower ones resolve the relaxation oscillation's sharp turns.
-SUPPORT_PERIODS = 0.5
+# `dominant_period`, never off the plant's mu): the smallest worst case on calibration cases
+# that are not the reported ones (scripts/identification_sweeps.py). Wider supports average
+# the noise better, narrower ones resolve the relaxation oscillation's sharp turns.
+SUPPORT_PERIODS = 0.35
 MIN_SUPPORT_SAMPLES = 11
 PERIOD_PADDING = 16
 
