@@ -7,9 +7,14 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+from pidoc_ros.cli import compare
+from pidoc_ros.cli.identify import adaptive_loop
 from pidoc_ros.core.files import from_json
+from pidoc_ros.core.metrics import plant_tracking
+from sim_node.lockstep import drift_from
 
 SMALL_IDENTIFY = ["--layers", "2", "--neurons", "16", "--max-iter", "400"]
 PLANT_MU = 1.5
@@ -24,29 +29,35 @@ def _run(command: list[str]) -> subprocess.CompletedProcess:
     return done
 
 
+def window_rmse(loop, window: int) -> list[float]:
+    """The plant's RMSE against 2 sin t over each window (t >= 2 pi), as the commands give it."""
+    return [plant_tracking(loop.t[k:k + window], loop.x[k:k + window],
+                           loop.effort[k:k + window], 2.0)["plant_rmse_x"]
+            for k in range(0, loop.t.size, window)]
+
+
 def test_the_adaptive_demo_takes_each_windows_estimate(tmp_path):
+    """Fed by output error, the graph's loop is the in-process one to the last bit: the same
+    estimates, taken at the same samples, and the same figures per window."""
     window = 400
     done = _run(["pidoc_ros.cli.demo", "--adaptive", "--mu", str(PLANT_MU), "--window",
-                 str(window), "--windows", "3", *SMALL_IDENTIFY, "--output-dir",
-                 str(tmp_path)])
+                 str(window), "--windows", "3", "--mu-source", "output_error",
+                 *SMALL_IDENTIFY, "--output-dir", str(tmp_path)])
     assert "| window | t (s) | network's mu_hat |" in done.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "done" and set(summary["exit_codes"].values()) == {0}
     windows = summary["windows"]
     assert [w["window"] for w in windows] == [0, 1, 2]
+    loop, taken = adaptive_loop(PLANT_MU, 3 * window, None, "output_error", window)
+    assert [w["model"]["mu_output_error"] for w in windows] == [m["mu"] for m in taken]
     # mu_model until the first estimate, then the estimate of the window before, as the
     # controller's status said (to 6 digits) when it took it
-    assert windows[0]["mu_model_in_force"] == 1.0
-    for before, after in zip(windows, windows[1:]):
-        assert after["mu_model_in_force"] == pytest.approx(before["model"]["mu_pinn"],
-                                                           abs=5e-6)
-    for w in windows:
-        assert abs(w["model"]["mu_least_squares"] - PLANT_MU) / PLANT_MU < 0.01, w
-        assert abs(w["model"]["mu_pinn"] - PLANT_MU) / PLANT_MU < 0.05, w
-    # window 0 lies before 2 pi, which is not measured; with mu_model = 1 this plant stays
-    # 1% of Lam from Lam sin t (pidoc-compare's mismatch row), with the model learnt 0.05%
-    assert windows[0]["plant_rmse_x"] is None
-    assert windows[2]["plant_rmse_x"] < 0.0015 * 2.0
+    assert [w["mu_model_in_force"] for w in windows] == pytest.approx(
+        [1.0, taken[0]["mu"], taken[1]["mu"]], abs=5e-6)
+    # window 0 lies before 2 pi, which is not measured (None in the summary)
+    np.testing.assert_equal([math.nan if w["plant_rmse_x"] is None else w["plant_rmse_x"]
+                             for w in windows], window_rmse(loop, window))
+    assert all(math.isfinite(w["model"]["mu_pinn"]) for w in windows)   # it ran beside it
     for log in (tmp_path / "logs").glob("*.log"):
         assert "Traceback" not in log.read_text()
 
@@ -64,14 +75,17 @@ def test_a_drift_row_identifies_the_new_plant_after_the_step(tmp_path):
     # the loop held at the first half's last sample while its window was identified: the
     # step came there, whatever the machine's load
     assert math.isclose(run["drift_applied_at_s"], (samples - 1) * dt, abs_tol=1e-9)
+    # and the loop is the in-process one to the last bit: the same estimates, the same
+    # figures per window
+    spec = compare.loop_spec(compare.ROWS["drift_least_squares"],
+                             compare.build_parser().parse_args(["--samples", str(samples)]))
+    loop, taken = adaptive_loop(spec.sim["mu"], spec.samples, drift_from(*spec.drift, dt),
+                                "least_squares", samples // 3)
     models = {int(k): v for k, v in run["models"].items()}
-    assert sorted(models) == list(range(6))
-    for window, model in models.items():
-        mu = 1.0 if window < 3 else PLANT_MU
-        assert abs(model["mu_least_squares"] - mu) / mu < 0.01, (window, model)
+    assert [models[k]["mu_least_squares"] for k in range(6)] == [m["mu"] for m in taken]
     windows = {w["window"]: w for w in run["windows"]}
     assert [windows[k]["plant_mu"] for k in range(6)] == [1.0] * 3 + [PLANT_MU] * 3
-    # the step's window runs on the old model; two windows on, the new one is in force
-    assert windows[5]["plant_rmse_x"] < 0.25 * windows[3]["plant_rmse_x"]
+    np.testing.assert_equal([windows[k]["plant_rmse_x"] for k in range(6)],
+                            window_rmse(loop, samples // 3))
     table = (tmp_path / "table.md").read_text()
     assert "mu_source = least_squares (mu set after t = " in table

@@ -49,13 +49,15 @@ def test_each_window_goes_out_by_the_baselines_first_then_whole_with_the_network
             assert seconds(msg.header.stamp) == pytest.approx(number * WINDOW * DT, abs=1e-9)
             assert values["identify_from"] == "charge_and_current"
             assert int(values["samples"]) == WINDOW
-            # the free plant from (1, 0), clean: the textbook estimators are near exact (output
-            # error to the simulator's own integration error); the small network of this test
-            # less so, but it has found the plant
-            assert abs(float(values["mu_least_squares"]) - MU) / MU < 0.01, values
-            assert abs(float(values["mu_weak_form"]) - MU) / MU < 1e-4, values
-            assert abs(float(values["mu_output_error"]) - MU) / MU < 1e-4, values
-            assert abs(float(values["mu_pinn"]) - MU) / MU < 0.1, values
+            # the free plant from (1, 0), clean: each estimator within 2x of its worse window
+            # here (least squares 0.64%: its cubics bend round the sharp turns; the weak form
+            # 0.00016%, output error 0.00038%, this small network 0.0036%)
+            errors = {name: abs(float(values[f"mu_{name}"]) - MU) / MU
+                      for name in ("least_squares", "weak_form", "output_error", "pinn")}
+            assert errors["least_squares"] < 0.0128, values
+            assert errors["weak_form"] < 3.2e-6, values
+            assert errors["output_error"] < 7.6e-6, values
+            assert errors["pinn"] < 7.2e-5, values
             # output error states a standard error; the others none (it would not hold)
             assert float(values["mu_output_error_standard_error"]) > 0
             for name in ("least_squares", "weak_form", "pinn"):
@@ -64,12 +66,16 @@ def test_each_window_goes_out_by_the_baselines_first_then_whole_with_the_network
                 assert values[f"mu_{name}_stop_reason"], name
             assert math.isfinite(float(values["mu_pinn_residual_rms"]))
             assert values["mu_pinn_stop_reason"]
-            # the same window went out before, without the network, which was still training
+            # the same window went out before, as soon as the network or the baselines had
+            # finished (whichever came first), naming the others still to come
             first = next(m for m in messages["/pidoc/model"] if m.header.frame_id ==
                          msg.header.frame_id)
             early = model_values(first)
-            assert early["estimators_pending"] == "pinn" and "mu_pinn" not in early
-            assert early["mu_output_error"] == values["mu_output_error"]
+            pending = early["estimators_pending"].split(",")
+            assert pending in (["pinn"], ["least_squares", "weak_form", "output_error"])
+            for name in ("pinn", "least_squares", "weak_form", "output_error"):
+                assert (f"mu_{name}" not in early) if name in pending else \
+                    early[f"mu_{name}"] == values[f"mu_{name}"], name
         final = model_values(complete(messages)[1])
 
         def carries_the_last_window(s: dict) -> bool:

@@ -99,11 +99,6 @@ class AdaptiveRow:
         return spec.sim["mu"], spec.samples, \
             None if spec.drift is None else drift_from(*spec.drift, dt)
 
-    def true_mu(self, k: int) -> float:
-        """The plant's mu over the step after sample k."""
-        start_mu, _, drift = self.loop
-        return drift[1] if drift is not None and k + 1 >= drift[0] else start_mu
-
 
 ADAPTIVE_ROWS = (
     AdaptiveRow("mismatch", "plant mu 1.5, mu_model 1 until the first estimate"),
@@ -143,16 +138,24 @@ def case_result(case: Case, estimators: tuple[str, ...]) -> dict:
         name: vars(e) if isinstance(e, Estimate) else {"failed": e} for name, e in found.items()}}
 
 
-def adaptive_result(row: AdaptiveRow, source: str) -> dict:
-    """The loop with the controller's mu from `source`, taken at each window's last sample
-    (refused as vdp_controller refuses it: `model_problem`), and its figures per window."""
+def adaptive_loop(start_mu: float, samples: int, drift: tuple[int, float] | None,
+                  source: str, window: int) -> tuple[Loop, list[dict]]:
+    """The lock-step loop of vdp_controller with `mu_source` = `source` and
+    `wait_for_model` = `window` (and pidoc's window = hop = `window`): each window's estimate
+    answers from the window's last sample on, refused as the controller refuses it
+    (`model_problem`); with the oracle, the plant's true mu at that moment. The loop, and
+    what was taken at each window's end."""
     taken: list[dict] = []
 
+    def true_mu(k: int) -> float:
+        """The plant's mu over the step after sample k."""
+        return drift[1] if drift is not None and k + 1 >= drift[0] else start_mu
+
     def mu_model(k: int, loop: Loop) -> float:
-        if (k + 1) % ADAPT_WINDOW == 0 and source != "parameter":
-            span = slice(k + 1 - ADAPT_WINDOW, k + 1)
+        if (k + 1) % window == 0 and source != "parameter":
+            span = slice(k + 1 - window, k + 1)
             if source == ORACLE:
-                taken.append({"mu": row.true_mu(k), "seconds": 0.0})
+                taken.append({"mu": true_mu(k), "seconds": 0.0})
             else:
                 found = window_estimates(loop.t[span], loop.x[span], loop.x_dot[span],
                                          loop.effort[span], CHANNELS[0], (source,), 0)[source]
@@ -162,11 +165,16 @@ def adaptive_result(row: AdaptiveRow, source: str) -> dict:
                     model_problem(m["mu"], MODEL_MU_LIMIT) is None]
         return accepted[-1] if accepted else 1.0
 
-    start_mu, samples, drift = row.loop
     loop = lockstep(start_mu, samples, law="feedback_linearization", mu_model=mu_model,
                     drift=drift)
+    return loop, taken
+
+
+def adaptive_result(row: AdaptiveRow, source: str) -> dict:
+    """One row of the adaptive table: its figures per window."""
+    loop, taken = adaptive_loop(*row.loop, source, ADAPT_WINDOW)
     windows = []
-    for index in range(samples // ADAPT_WINDOW):
+    for index in range(loop.t.size // ADAPT_WINDOW):
         span = slice(index * ADAPT_WINDOW, (index + 1) * ADAPT_WINDOW)
         figures = plant_tracking(loop.t[span], loop.x_true[span], loop.effort[span], AMPLITUDE)
         windows.append({"window": index, "t_start_s": float(loop.t[span][0]),
