@@ -36,9 +36,9 @@ def forced_window(n=1000, duration=10.0, mu=MU):
     return t, states[:, 0], states[:, 1], force(middles)
 
 
-def small_fit(identify_from="charge_and_current", dtype="float64", layers=2, neurons=6):
+def small_fit(identify_from="charge_and_current", **settings):
     t, x, v, effort = forced_window(n=60, duration=6.0)
-    cfg = PidocConfig(layers=layers, neurons=neurons, dtype=dtype)
+    cfg = PidocConfig(**{"layers": 2, "neurons": 6, "dtype": "float64", **settings})
     return IdentifyFit(cfg, t, x, v, effort, identify_from=identify_from, mu_initial=1.2,
                        residual_weight=0.7)
 
@@ -121,6 +121,12 @@ def test_a_diverging_identification_raises():
     fit = IdentifyFit(cfg, t, 1e25 * x, v, effort)      # x^2 overflows float32
     with pytest.raises(TrainingDiverged):
         train(fit)
+
+
+def test_a_capped_identification_says_so():
+    fit = small_fit(max_iter=5)
+    estimate = fit.estimate(train(fit))
+    assert estimate.stop_reason == "iteration cap (5)"
 
 
 @pytest.mark.parametrize("identify_from, tolerance", [("charge_and_current", 1e-5),

@@ -21,7 +21,16 @@ import torch
 
 from .config import PidocConfig
 from .identification import CHANNELS, RESIDUAL_WEIGHT, Estimate, forcing_at_samples
+from .lbfgs import EVALUATION_LIMIT, ITERATION_LIMIT
 from .training import TrainResult, WindowFit
+
+
+def plain_stop_reason(result: TrainResult, cfg: PidocConfig) -> str:
+    """L-BFGS-B's stop reason, with its budgets named as such: a capped run has not
+    converged, and its estimate must say so."""
+    caps = {ITERATION_LIMIT: f"iteration cap ({cfg.max_iter})",
+            EVALUATION_LIMIT: f"evaluation cap ({cfg.max_fun})"}
+    return caps.get(result.stop_reason, result.stop_reason)
 
 
 class IdentifyTerms(NamedTuple):
@@ -84,4 +93,4 @@ class IdentifyFit(WindowFit):
         with torch.no_grad():
             residual = float(self.terms(result.theta).residual)
         return Estimate(float(result.theta[-1]), float("nan"), float(np.sqrt(residual)),
-                        result.stop_reason, result.train_time_s)
+                        plain_stop_reason(result, self.cfg), result.train_time_s)
