@@ -14,7 +14,7 @@ from pidoc_ros.core.identification import (
     forcing_at_samples,
     least_squares_mu,
 )
-from pidoc_ros.core.inverse import IdentifyFit
+from pidoc_ros.core.inverse import REDUCTION_TOLERANCE, IdentifyFit
 from pidoc_ros.core.plant import simulate, vdp_rhs
 from pidoc_ros.core.training import TrainingDiverged, train
 
@@ -38,7 +38,7 @@ def forced_window(n=1000, duration=10.0, mu=MU):
 
 def small_fit(identify_from="charge_and_current", **settings):
     t, x, v, effort = forced_window(n=60, duration=6.0)
-    cfg = PidocConfig(**{"layers": 2, "neurons": 6, "dtype": "float64", **settings})
+    cfg = PidocConfig(**{"layers": 2, "neurons": 6, **settings})
     return IdentifyFit(cfg, t, x, v, effort, identify_from=identify_from, mu_initial=1.2,
                        residual_weight=0.7)
 
@@ -117,10 +117,18 @@ def test_a_free_window_is_identified_too():
 
 def test_a_diverging_identification_raises():
     t, x, v, effort = forced_window(n=50, duration=5.0)
-    cfg = PidocConfig(layers=1, neurons=4, dtype="float32", max_iter=20)
-    fit = IdentifyFit(cfg, t, 1e25 * x, v, effort)      # x^2 overflows float32
+    cfg = PidocConfig(layers=1, neurons=4, max_iter=20)
+    fit = IdentifyFit(cfg, t, 1e160 * x, v, effort)      # x^2 overflows float64
     with pytest.raises(TrainingDiverged):
         train(fit)
+
+
+def test_the_identification_trains_in_float64_to_its_own_tolerance():
+    """float32 resolves the loss to ~1e-7 of itself: L-BFGS-B would stop on its rounding."""
+    fit = small_fit(dtype="float32")
+    assert fit.cfg.dtype == "float64" and fit.net.dtype == torch.float64
+    assert fit.cfg.ftol == REDUCTION_TOLERANCE
+    assert fit.initial_parameters().dtype == torch.float64
 
 
 def test_a_capped_identification_says_so():

@@ -84,11 +84,12 @@ def test_each_window_goes_out_by_the_baselines_first_then_whole_with_the_network
 
 
 def test_a_diverging_window_publishes_nothing_and_the_next_is_identified(listener):
-    """Samples of 1e25 are within this pidoc's sample_bound, and overflow float32."""
+    """Samples of 1e160 are within this pidoc's sample_bound, and their squares overflow
+    float64, the identification's precision."""
     window = 60
     processes = {"pidoc": start_node("pidoc", objective="identify", layers=1, neurons=4,
                                      max_iter=50, window=window, hop=window,
-                                     sample_bound=1e30, savgol_window=11)}
+                                     sample_bound=1e300, savgol_window=11)}
     publisher_node = Listener("test_samples")
     publisher = publisher_node.node.create_publisher(JointState, "/vdp/charge", SAMPLE_QOS)
     try:
@@ -96,7 +97,7 @@ def test_a_diverging_window_publishes_nothing_and_the_next_is_identified(listene
                           "pidoc to subscribe")
         t, x, v = simulate(MU, 1.0, 0.0, DT * np.arange(2 * window))
         for k in range(2 * window):
-            scale = 1e25 if k < window else 1.0
+            scale = 1e160 if k < window else 1.0
             msg = JointState(name=["vdp"], position=[scale * x[k]], velocity=[v[k]],
                              effort=[0.0])
             msg.header.stamp = to_time(t[k])

@@ -136,9 +136,10 @@ NETWORK_SETTINGS = [
                                     "3)"),
     SETTINGS["neurons"].replace(help="PIDOC's neurons per hidden layer"),
     SETTINGS["max_iter"].replace(help="PIDOC's L-BFGS-B iteration cap per window"),
-    SETTINGS["max_iter"].replace(name="identify_max_iter", default=1500,
+    SETTINGS["max_iter"].replace(name="identify_max_iter", default=20_000,
                                  help="the identifying network's L-BFGS-B iteration cap per "
-                                      "window"),
+                                      "window (its tolerance stopped 25 runs on these windows "
+                                      "within 12 640: docs/identification.md)"),
     SETTINGS["optimizer"],
 ]
 

@@ -11,6 +11,11 @@ is there when the current is measured (`identify_from = charge_and_current`). Th
 its two paths and the optimiser are PIDOC's (`network`, `training`): the parameter vector is
 the weights with mu_hat appended, and the gradient in mu_hat comes from the same autograd
 pass as the weights' (the residual is tensor arithmetic over the network's (x, x', x'')).
+
+Unlike PIDOC, which trains as published, the identification trains in float64 with its own
+reduction tolerance (`identification_config`): in float32 the loss is resolved to ~1e-7 of
+itself, and L-BFGS-B's reduction test (ftol = machine epsilon) stops the first time a step
+leaves the float32 loss unchanged, on a plateau that is rounding, not a minimum.
 """
 from __future__ import annotations
 
@@ -23,6 +28,18 @@ from .config import PidocConfig
 from .identification import CHANNELS, RESIDUAL_WEIGHT, Estimate, forcing_at_samples
 from .lbfgs import EVALUATION_LIMIT, ITERATION_LIMIT
 from .training import TrainResult, WindowFit
+
+PRECISION = "float64"
+# scipy stops when a step reduces the loss by <= ftol max(|f|, 1); the identification's
+# losses are below 1, so this is a reduction of 1e-8 in one step. On the controlled circuit
+# (scripts/network_convergence.py, 25 runs) every run stops on it, within 13 000 iterations,
+# at a median error of 0.41%; 1e-7 stopped them after 1100-2700 iterations at 0.55%
+REDUCTION_TOLERANCE = 1e-8
+
+
+def identification_config(cfg: PidocConfig) -> PidocConfig:
+    """`cfg` as the identification trains it: in PRECISION, to REDUCTION_TOLERANCE."""
+    return cfg.replace(dtype=PRECISION, ftol=REDUCTION_TOLERANCE)
 
 
 def plain_stop_reason(result: TrainResult, cfg: PidocConfig) -> str:
@@ -47,7 +64,7 @@ class IdentifyTerms(NamedTuple):
 
 class IdentifyFit(WindowFit):
     """The identification loss on one window (t, x, x', effort) as a function of
-    [weights..., mu_hat]."""
+    [weights..., mu_hat]; it trains under `identification_config(cfg)`."""
 
     def __init__(self, cfg: PidocConfig, t, x_data, x_dot_data, effort, *,
                  identify_from: str = CHANNELS[0], mu_initial: float = 1.0,
@@ -55,7 +72,7 @@ class IdentifyFit(WindowFit):
         if identify_from not in CHANNELS:
             raise ValueError(f"identify_from must be one of {', '.join(CHANNELS)} "
                              f"(got {identify_from!r})")
-        super().__init__(cfg, t, x_data)
+        super().__init__(identification_config(cfg), t, x_data)
         self.identify_from, self.mu_initial = identify_from, float(mu_initial)
         self.residual_weight = float(residual_weight)
         self._u = self._tensor(forcing_at_samples(effort))
