@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pidoc_ros.cli.identify import NETWORK
 from pidoc_ros.core import weak_form
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import CHANNELS, least_squares_mu
@@ -81,7 +82,7 @@ def support_estimate(fraction: float, loop, identify_from: str) -> float:
 
 
 def weight_estimate(weight: float, loop, identify_from: str) -> float:
-    cfg = PidocConfig(layers=3, neurons=30, max_iter=1500, threads=1)
+    cfg = PidocConfig(**NETWORK)
     fit = IdentifyFit(cfg, loop.t, loop.x, loop.x_dot, loop.effort,
                       identify_from=identify_from, residual_weight=weight)
     return fit.estimate(train(fit)).mu

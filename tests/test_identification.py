@@ -98,8 +98,9 @@ def test_the_network_identifies_mu_offline_on_clean_forced_data():
     fit = IdentifyFit(SMALL_FIT.replace(max_iter=1500), t, x, v, effort, mu_initial=1.0)
     result = train(fit)
     estimate = fit.estimate(result)
-    assert abs(estimate.mu - MU) / MU <= 0.005, (estimate, result.stop_reason)
-    assert estimate.residual_rms < 0.05
+    # 2x its figures here (0.0035% off, a residual of 0.017)
+    assert abs(estimate.mu - MU) / MU <= 7e-5, (estimate, result.stop_reason)
+    assert estimate.residual_rms < 0.034
 
 
 def test_a_free_window_is_identified_too():
@@ -107,11 +108,11 @@ def test_a_free_window_is_identified_too():
     t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 500))
     fit = IdentifyFit(SMALL_FIT, t, x, v, np.zeros_like(t), mu_initial=1.0)
     estimate = fit.estimate(train(fit))
-    assert abs(estimate.mu - MU) / MU <= 0.005, estimate
+    assert abs(estimate.mu - MU) / MU <= 7.2e-4, estimate         # 2x its 0.036%
     t, x, v = simulate(MU, 1.0, 0.0, np.linspace(0.0, 10.0, 1000))
-    # the relaxation oscillation's sharp turns bias the filters' cubics: 0.6% at 51 samples
+    # the relaxation oscillation's sharp turns bias the filters' cubics
     least_squares = least_squares_mu(t, x, v, np.zeros_like(t))
-    assert abs(least_squares.mu - MU) / MU <= 0.01, least_squares
+    assert abs(least_squares.mu - MU) / MU <= 0.012, least_squares  # 2x its 0.6%
 
 
 def test_a_diverging_identification_raises():

@@ -51,6 +51,7 @@ from pidoc_ros.lifecycle import ExitCode, ignore_stop_signals, stop_on_signals
 from pidoc_ros.ros import tables
 from sim_node.lockstep import Loop, drift_from, lockstep
 
+from . import compare
 from .flags import OneLineParser
 
 PLANT_MU = 1.5
@@ -58,8 +59,10 @@ AMPLITUDE = 2.0
 PLANTS = {"controlled loop": "feedback_linearization", "free circuit": "off"}
 NOISE_OF_LAM = (0.0, 0.01, 0.05, 0.2)
 WINDOWS = (3000, 500)
-# the identifying network, as pidoc-compare's identification rows train it
-NETWORK = {"layers": 3, "neurons": 30, "max_iter": 1500, "threads": 1}
+# the identifying network, as pidoc-compare's learning rows train it
+NETWORK = {"layers": compare.IDENTIFY["layers"], "neurons": compare.IDENTIFY["neurons"],
+           "threads": 1, "max_iter": next(s.default for s in compare.NETWORK_SETTINGS
+                                          if s.name == "identify_max_iter")}
 ADAPT_WINDOW = 1000
 ORACLE = "oracle"
 CHANNEL_WORDS = {"charge_and_current": "both channels", "charge": "charge alone"}
@@ -92,9 +95,8 @@ class AdaptiveRow:
     @functools.cached_property
     def loop(self) -> tuple[float, int, tuple[int, float] | None]:
         """The plant's mu, the samples and the drift, as `lockstep` takes them."""
-        from .compare import ROWS, build_parser, loop_spec
-
-        spec = loop_spec(ROWS[f"{self.name}_parameter"], build_parser().parse_args([]))
+        spec = compare.loop_spec(compare.ROWS[f"{self.name}_parameter"],
+                                 compare.build_parser().parse_args([]))
         dt = spec.sim["dt"]
         return spec.sim["mu"], spec.samples, \
             None if spec.drift is None else drift_from(*spec.drift, dt)
