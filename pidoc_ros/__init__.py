@@ -2,14 +2,16 @@
 
 The folders are the layers; each imports only the ones below it (tests/test_layering.py):
 
-    cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-echo
+    cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-compare,
+             pidoc-identify, pidoc-hosts, pidoc-echo, pidoc-record
     ros      the graph contract and the nodes pidoc, pidoc_monitor, vdp_controller (rclpy)
     online   windows of a sample stream, training beside an executor      (no rclpy)
     paper    the paper's experiments, sweep and report                    (no rclpy)
     plots    the figures: one run's, an experiment's, the closed loop's   (no rclpy)
     core     settings, plant model, network and kernel, loss, training, metrics (no rclpy)
 
-`sim_node` (the simulator node) builds on `core` and `ros`; nothing here imports it.
+`sim_node` (the simulator node) builds on `core` and `ros`; only `cli` imports its pure
+stepping (the lock-step loop in one process), never its node.
 """
 
 import os

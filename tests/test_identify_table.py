@@ -1,6 +1,7 @@
 """`pidoc-identify`'s deterministic figures as docs/identification.md prints them: every cell
 of the textbook estimators in the accuracy tables, and every row of the adaptive table but the
 network's (whose figures depend on the CPU), recomputed here and compared digit for digit."""
+import json
 import math
 import re
 import subprocess
@@ -114,3 +115,16 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path):
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and re.search(re.escape(message), done.stderr), flags
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_the_command_writes_its_table_and_results(tmp_path, capsys):
+    assert identify.main(["--tables", "adaptive", "--estimators", "output_error", "--jobs", "1",
+                          "--output-dir", str(tmp_path)]) == 0
+    table = (tmp_path / "table.md").read_text()
+    assert table in capsys.readouterr().out
+    (rows,) = tables_in(table).values()
+    # windows of 1000: 3 of the mismatch, 6 of each drift; parameter, output error, oracle
+    assert len(rows) == (3 + 6 + 6) * 3
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["accuracy"] == [] and {r["source"] for r in results["adaptive"]} == {
+        "parameter", "output_error", identify.ORACLE}

@@ -6,7 +6,7 @@ never touch ROS, and no module imports itself back through others.
 (plots: the figures, which the paper's report and the commands and nodes all draw), and
 every layer may use `pidoc_ros.lifecycle` (exit codes, stop signals), which uses none. In
 `sim_node` only the node touches ROS: its stepping, inputs, pacing, outbox and status are
-pure, on core and online alone.
+pure, on core and online alone, and the commands (cli) may run them in process.
 """
 import ast
 import subprocess
@@ -34,6 +34,8 @@ SIM_PURE = ("sim_node.vdp", "sim_node.pacing", "sim_node.inputs", "sim_node.outb
             "sim_node.stepping", "sim_node.status", "sim_node.lockstep")
 ALLOWED.update({module: ("pidoc_ros.core", "pidoc_ros.online", *SIM_PURE, SHARED)
                 for module in SIM_PURE})
+# the commands may also run the simulator's pure stepping in their own process (pidoc-identify)
+ALLOWED["pidoc_ros.cli"] += SIM_PURE
 PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper", *SIM_PURE)
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")
 
