@@ -49,6 +49,7 @@ def test_the_adaptive_demo_takes_each_windows_estimate(tmp_path):
     windows = summary["windows"]
     assert [w["window"] for w in windows] == [0, 1, 2]
     loop, taken = adaptive_loop(PLANT_MU, 3 * window, None, "output_error", window)
+    assert all("mu" in m for m in taken), taken
     assert [w["model"]["mu_output_error"] for w in windows] == [m["mu"] for m in taken]
     # mu_model until the first estimate, then the estimate of the window before, as the
     # controller's status said (to 6 digits) when it took it

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from pidoc_ros.core.baselines import baseline_estimates
 from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings, parse_estimators
-from pidoc_ros.core.output_error import output_error_mu, replay
+from pidoc_ros.core.output_error import START_FIT_SAMPLES, _starting_state, output_error_mu, replay
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.core.weak_form import bump, dominant_period, held_force_integrals, weak_form_mu
 from sim_node.lockstep import lockstep
@@ -132,3 +132,14 @@ def test_estimators_are_named_by_all_or_a_list(text, names):
 def test_an_unknown_estimator_is_refused_by_name(text):
     with pytest.raises(ValueError, match="estimators must be all, or some of pinn"):
         parse_estimators(text)
+
+
+def test_a_segments_start_is_fitted_on_its_first_samples_alone():
+    """Whatever follows them in the window (here the rest of a noisy one) plays no part."""
+    loop = lockstep(MU, 600, noise_additive=0.1, noise_current_additive=0.1, seed=3)
+    first = slice(0, START_FIT_SAMPLES)
+    for identify_from in ("charge_and_current", "charge"):
+        whole = _starting_state(loop.t, loop.x, loop.x_dot, loop.effort, identify_from, MU)
+        alone = _starting_state(loop.t[first], loop.x[first], loop.x_dot[first],
+                                loop.effort[first], identify_from, MU)
+        assert whole == alone, identify_from

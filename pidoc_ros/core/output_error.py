@@ -84,7 +84,8 @@ def _starting_state(t, x, x_dot, effort, identify_from: str, mu: float) -> list[
     mu_part = np.array([mu])
 
     def misfit(state):
-        return _misfit(np.concatenate([mu_part, state]), [prefix], t, x, x_dot, effort, both)
+        return _misfit(np.concatenate([mu_part, state]), [slice(None)], t[prefix], x[prefix],
+                       x_dot[prefix], effort[prefix], both)
 
     fit = least_squares(lambda state: misfit(state)[0], np.array(guess, dtype=float),
                         jac=lambda state: misfit(state)[1][:, 1:], method="lm")

@@ -136,10 +136,10 @@ class VdpController(GraphNode):
         if refused is not None:
             self.get_logger().warning(refused, throttle_duration_sec=REFUSED_LOG_PERIOD_S)
         self._answers.gains = replace(self._answers.gains, mu_model=self._model.mu)
+        self._answer_waiting()
         if taken is not None:
             self.get_logger().info(taken)
-            self._status()                 # the model in force, before the first answer by it
-        self._answer_waiting()
+            self._status()                 # the model in force, and the answers it released
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         followed, refused = self._answers.follow(trajectory_from(msg))
