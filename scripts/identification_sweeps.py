@@ -48,7 +48,7 @@ class Case:
 
 CASES = [Case(mu, seed, True) for mu in (1.0, 2.0) for seed in range(100, 105)] + \
         [Case(mu, seed, False) for mu in (1.0, 2.0) for seed in range(100, 103)]
-# the network's sweep trains 60 times: on a third of the cases
+# the network's sweep trains 40 times: on a quarter of the cases
 NETWORK_CASES = [case for case in CASES if case.seed in (100, 101)][::2]
 
 
@@ -91,7 +91,7 @@ def weight_estimate(weight: float, loop, identify_from: str) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--weights", action="store_true",
-                        help="the residual weight instead (60 trainings: minutes)")
+                        help="the residual weight instead (40 trainings: minutes)")
     args = parser.parse_args()
     if args.weights:
         sweep(WEIGHTS, lambda w: f"w = {w:g}", weight_estimate, NETWORK_CASES)

@@ -17,7 +17,10 @@ import pytest
 
 from pidoc_ros.cli.processes import RECORDER, STOP_GRACE_S
 
-SAMPLES = 2000
+# an episode of ~10 s at the lock-step's ~2000 steps a second, ten of pidoc's status periods:
+# the kill comes at its first status that counts samples, well inside the episode (at 2000
+# samples a quiet machine ran the whole episode before that first status)
+SAMPLES = 20000
 EPISODE_S = 240.0              # a whole episode on a busy 2-core machine, with start-up
 VICTIMS = ("vdp_controller", "pidoc", RECORDER)
 

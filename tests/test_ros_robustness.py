@@ -89,20 +89,26 @@ def test_a_diverging_run_publishes_nothing_reports_error_and_the_node_goes_on(li
 
 
 def test_a_training_run_can_be_cancelled(listener):
-    pidoc = start_node("pidoc", layers=4, neurons=30, window=2000, hop=2000)
-    publish_when_matched(listener, [sample(0.01 * k, (math.sin(0.01 * k),)) for k in range(2000)])
-    last_pidoc_status(listener, lambda s: s["state"] == "training", 60, "training to start")
-    client = listener.node.create_client(Trigger, "/pidoc/cancel")
-    assert client.wait_for_service(timeout_sec=10)
-    future = client.call_async(Trigger.Request())
-    deadline = time.monotonic() + 10
-    while not future.done() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert future.result().success
-    status = last_pidoc_status(listener, lambda s: s.get("stop_reason") == "cancelled", 20,
-                               "the cancelled run")
-    assert status["windows_published"] == "0"
-    code, output = stop(pidoc)
+    # float64: in float32 L-BFGS-B may stop within a tenth of a second on a step that leaves
+    # the rounded loss unchanged (67 iterations on this window on the C kernel), before a
+    # status has seen it train; in float64 this window trains for seconds
+    pidoc = start_node("pidoc", layers=4, neurons=30, window=2000, hop=2000, dtype="float64")
+    try:
+        publish_when_matched(listener, [sample(0.01 * k, (math.sin(0.01 * k),))
+                                        for k in range(2000)])
+        last_pidoc_status(listener, lambda s: s["state"] == "training", 60, "training to start")
+        client = listener.node.create_client(Trigger, "/pidoc/cancel")
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 10
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert future.result().success
+        status = last_pidoc_status(listener, lambda s: s.get("stop_reason") == "cancelled",
+                                   20, "the cancelled run")
+        assert status["windows_published"] == "0"
+    finally:
+        code, output = stop(pidoc)
     assert code == 0 and "Traceback" not in output
 
 

@@ -22,15 +22,14 @@ ESTIMATORS = ("pinn", "least_squares", "weak_form", "output_error")
 BASELINES = ESTIMATORS[1:]
 ESTIMATOR_NAMES = {"pinn": "network", "least_squares": "least squares",
                    "weak_form": "weak form", "output_error": "output error"}
-# 51 samples (0.5 s at the paper's dt, a twelfth of the period). No one window is best: a
-# wider one smooths noise better but bends its cubics round the circuit's sharp turns. On
-# the controlled circuit 101 samples cut the error from the charge alone at 5% noise from 9%
-# to 1%; on the free circuit at mu = 1.5 they are 6% off even from both clean channels,
-# where 51 are 0.6% off (docs/identification.md has the sweeps)
+# The tuned settings, each the value with the smallest worst case on calibration cases that
+# no reported table uses (scripts/identification_sweeps.py, docs/identification.md).
+# Least squares' filter: 51 samples (0.5 s at the paper's dt). A wider one smooths noise
+# better but bends its cubics round the circuit's sharp turns.
 SAVGOL_WINDOW = 51
 SAVGOL_ORDER = 3
-# the plant's residual against the data term in the network's loss (docs/identification.md)
-RESIDUAL_WEIGHT = 0.1
+# the plant's residual against the data term in the network's loss
+RESIDUAL_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
