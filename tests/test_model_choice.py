@@ -84,3 +84,13 @@ def test_a_message_without_the_sources_estimate_and_a_window_sent_again_change_n
     assert (model.mu, model.updates, model.rejected) == (1.5, 1, 1)
     model.set("pinn", 1.0, LIMIT, {"mu_source"})
     assert (model.mu, model.window) == (1.4, 5)
+
+
+def test_a_windows_second_message_after_the_next_windows_first_does_not_undo_it():
+    """Least squares' estimates of windows 3 and 4 came first; the network's message of
+    window 3, late behind its training, carries window 3's again: the model stays window 4's."""
+    model = ModelChoice("least_squares", 1.0, LIMIT)
+    model.take({"pinn": None, "least_squares": 1.4998}, "1.4998", 3)
+    model.take({"pinn": None, "least_squares": 1.4997}, "1.4997", 4)
+    assert model.take({"pinn": 1.51, "least_squares": 1.4998}, "1.4998", 3) == (None, None)
+    assert (model.mu, model.window, model.updates) == (1.4997, 4, 2)

@@ -6,10 +6,13 @@ and logs what this says.
 """
 from __future__ import annotations
 
+from collections import deque
+
 from pidoc_ros.core.control import model_problem
 
 PARAMETER = "parameter"              # mu_source: the mu_model parameter, whatever pidoc says
 NO_WINDOW = -1                       # model_window: the parameter in use, or no frame_id
+SEEN_KEPT = 64                       # (mu, window) pairs remembered per source, to skip repeats
 
 
 class ModelChoice:
@@ -20,7 +23,8 @@ class ModelChoice:
     def __init__(self, source: str, parameter: float, limit: float):
         self.source, self.parameter, self.limit = source, parameter, limit
         self._estimates: dict[str, tuple[float, int]] = {}          # source -> (mu, window)
-        self._seen: dict[str, tuple[float | str, int]] = {}      # the last read, taken or not
+        # the (mu, window) pairs read of each source lately, taken or not
+        self._seen: dict[str, deque[tuple[float | str, int]]] = {}
         self.updates = self.rejected = 0
 
     @property
@@ -64,13 +68,16 @@ class ModelChoice:
         there is none, or None where the message does not carry it; `written`: the text of the
         source in use's); what to log of the source in use's, as info (taken) or as a warning
         (refused), both counted. A window's estimate that came already (pidoc sends each
-        window again as more estimators finish) is not taken twice."""
+        window again as more estimators finish) is not taken twice, even when it comes again after
+        a later window's (a slow network's message of window k after the baselines' of k + 1),
+        which would otherwise undo the later estimate."""
         window = NO_WINDOW if window is None else window
         before, taken, refused = self.mu, None, None
         for source, mu in estimates.items():
-            if mu is None or self._seen.get(source) == (mu, window):
+            seen = self._seen.setdefault(source, deque(maxlen=SEEN_KEPT))
+            if mu is None or (mu, window) in seen:
                 continue
-            self._seen[source] = (mu, window)
+            seen.append((mu, window))
             problem = mu if isinstance(mu, str) else model_problem(mu, self.limit)
             if problem is None:
                 self._estimates[source] = (mu, window)
