@@ -26,3 +26,11 @@ def test_a_failed_seed_fails_its_row_with_the_reason():
     runs = [run("pidoc_paper", 0, 0.02), {**run("pidoc_paper", 1, 0.02), "outcome": "timed out"}]
     text = tables_text(list(compare.ROWS.values()), {"pidoc_paper": runs})
     assert "| failed: seed 1: timed out |" in text
+
+
+def test_a_run_stopped_by_ctrl_c_is_said_interrupted_not_failed(tmp_path):
+    """Its progress line, on this machine or on a cluster (both say it with one function)."""
+    log = tmp_path / "run.log"
+    assert compare._ended(0, log) == "done"
+    assert compare._ended(130, log) == "interrupted"
+    assert compare._ended(1, log) == f"failed (exit 1, see {log})"

@@ -1,11 +1,14 @@
 """Output paths are tried before the work: an unwritable one is refused in one line with exit
 code 2, and nothing is written. Not-writable is made with what root cannot write either (a
 path under a regular file, /proc): root passes chmod."""
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from pidoc_ros.core.files import why_unwritable
 
@@ -78,25 +81,119 @@ def test_a_command_refuses_an_unwritable_output_before_its_work(tmp, module, fla
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 
-@pytest.mark.parametrize("flags, kind", [([], "demo"), (["--closed-loop"], "closed_loop"),
-                                         (["--adaptive"], "adaptive")])
+DEMO_KINDS = [([], "demo"), (["--closed-loop"], "closed_loop"), (["--adaptive"], "adaptive")]
+# each command that writes an output directory: how it is run, its flag, its kind, the file
+# its results leave
+WRITERS = {
+    "demo": (["pidoc_ros.cli.demo"], "--output-dir", "summary.json"),
+    "closed_loop": (["pidoc_ros.cli.demo", "--closed-loop"], "--output-dir", "summary.json"),
+    "adaptive": (["pidoc_ros.cli.demo", "--adaptive"], "--output-dir", "summary.json"),
+    "hosts": (["pidoc_ros.cli.hosts"], "--output-dir", "summary.json"),
+    "compare": (["pidoc_ros.cli.compare"], "--output-dir", "comparison.json"),
+    "identify": (["pidoc_ros.cli.identify"], "--output-dir", "results.json"),
+    "reproduce": (["pidoc_ros.cli.reproduce"], "--out", "REPORT.md"),
+}
+PROG = {"pidoc_ros.cli.demo": "pidoc-demo", "pidoc_ros.cli.hosts": "pidoc-hosts",
+        "pidoc_ros.cli.compare": "pidoc-compare", "pidoc_ros.cli.identify": "pidoc-identify",
+        "pidoc_ros.cli.reproduce": "pidoc-reproduce"}
+
+
+def refusal(command: list[str], cwd: Path, env: dict | None = None) -> str:
+    """The one line a command refuses with (exit code 2, nothing on stdout): it is refused
+    before anything starts."""
+    done = subprocess.run([sys.executable, "-m", *command], capture_output=True, text=True,
+                          timeout=60, cwd=cwd, env=env)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert done.stdout == ""
+    (line,) = done.stderr.splitlines()
+    return line
+
+
+def leave_results(directory: Path, kind: str) -> None:
+    """What a finished run of `kind` leaves that tells its kind."""
+    directory.mkdir(exist_ok=True)
+    name = WRITERS[kind][2]
+    (directory / name).write_text(json.dumps({"run": kind}) if name == "summary.json" else "{}")
+
+
+@pytest.mark.parametrize("kind", list(WRITERS))
+@pytest.mark.parametrize("path, reason", [
+    ("{tmp}/file.txt/out", "cannot create it: Not a directory"),
+    ("{tmp}/file.txt", "it is not a directory"),
+    ("/proc/nope", "cannot create it: No such file or directory"),
+])
+def test_every_command_refuses_an_impossible_output_directory(tmp, kind, path, reason):
+    command, flag, _ = WRITERS[kind]
+    path = path.format(tmp=tmp)
+    assert refusal([*command, flag, path], tmp) == \
+        f"{PROG[command[0]]}: error: {flag} {path}: {reason} (see --help)"
+    assert tree(tmp) == ["a_dir", "file.txt"]
+
+
+@pytest.mark.parametrize("kind", list(WRITERS))
+def test_every_command_refuses_a_directory_that_holds_another_kind_of_run(tmp, kind):
+    command, flag, _ = WRITERS[kind]
+    other = "compare" if kind != "compare" else "demo"
+    leave_results(tmp / "a_dir", other)
+    written = tree(tmp)
+    assert refusal([*command, flag, str(tmp / "a_dir")], tmp) == (
+        f"{PROG[command[0]]}: error: {flag} {tmp}/a_dir holds the results of a {other} run "
+        f"({WRITERS[other][2]} says so), which this {kind} run would overwrite in part: give "
+        f"another {flag}, or remove that one (see --help)")
+    assert tree(tmp) == written
+
+
+@pytest.mark.parametrize("kind", list(WRITERS))
+def test_a_directory_of_the_same_kind_of_run_is_taken(tmp, kind):
+    from pidoc_ros.cli.refusals import run_kind
+
+    leave_results(tmp / "a_dir", kind)
+    assert run_kind(tmp / "a_dir") == kind
+
+
+def test_a_summary_that_does_not_say_its_run_is_an_unknown_run(tmp):
+    from pidoc_ros.cli.refusals import run_kind
+
+    (tmp / "a_dir" / "summary.json").write_text("[not json")
+    assert run_kind(tmp / "a_dir") == "unknown"
+    assert run_kind(tmp / "file.txt") is None            # through a file: no run there
+
+
+@pytest.mark.parametrize("command", [["pidoc_ros.cli.demo"], ["pidoc_ros.cli.demo", "--adaptive"],
+                                     ["pidoc_ros.cli.hosts"], ["pidoc_ros.cli.compare"]])
+def test_a_domain_fast_dds_cannot_open_is_refused(tmp, command):
+    assert refusal([*command, "--domain-id", "300"], tmp) == (
+        f"{PROG[command[0]]}: error: --domain-id 300 is not a ROS domain Fast DDS can open: "
+        "give one from 0 to 232 (see --help)")
+    assert refusal([*command, "--domain-id", "-1"], tmp).endswith(
+        "--domain-id -1 is not a ROS domain Fast DDS can open: give one from 0 to 232 "
+        "(see --help)")
+    assert tree(tmp) == ["a_dir", "file.txt"]
+
+
+def test_an_exported_domain_fast_dds_cannot_open_is_refused(tmp):
+    env = {**os.environ, "ROS_DOMAIN_ID": "300"}
+    assert refusal(["pidoc_ros.cli.demo"], tmp, env) == (
+        "pidoc-demo: error: ROS_DOMAIN_ID 300 is not a ROS domain Fast DDS can open: give "
+        "one from 0 to 232 (see --help)")
+    assert tree(tmp) == ["a_dir", "file.txt"]
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+@pytest.mark.parametrize("command", [["pidoc_ros.cli.demo"],
+                                     ["pidoc_ros.cli.demo", "--closed-loop"],
+                                     ["pidoc_ros.cli.hosts"]])
+def test_a_device_this_machine_lacks_is_refused_before_any_node_starts(tmp, command):
+    line = refusal([*command, "--device", "cuda"], tmp)
+    assert line.startswith(f"{PROG[command[0]]}: error: device: cuda was asked for but "
+                           "torch.cuda.is_available() is False (this torch build: ")
+    assert tree(tmp) == ["a_dir", "file.txt"]
+
+
+@pytest.mark.parametrize("flags, kind", DEMO_KINDS)
 def test_each_kind_of_demo_run_has_its_own_default_directory(flags, kind):
     from pidoc_ros.cli.demo import build_parser
     from pidoc_ros.cli.graph_runner import output_directory
 
-    parser = build_parser()
-    args = parser.parse_args(flags)
-    assert output_directory(parser, args.output_dir, kind) == Path("out") / kind
-
-
-def test_a_demo_run_refuses_a_directory_that_holds_another_kind_of_run(tmp):
-    (tmp / "a_dir" / "summary.json").write_text('{"run": "demo", "outcome": "done"}')
-    done = subprocess.run([sys.executable, "-m", "pidoc_ros.cli.demo", "--closed-loop",
-                           "--output-dir", str(tmp / "a_dir")],
-                          capture_output=True, text=True, timeout=120, cwd=tmp)
-    assert done.returncode == 2, done.stdout + done.stderr
-    assert done.stderr.splitlines() == [
-        f"pidoc-demo: error: --output-dir {tmp}/a_dir holds the results of a demo run "
-        "(summary.json says so), which this closed_loop run would overwrite in part: give "
-        "another --output-dir, or remove that one (see --help)"]
-    assert tree(tmp) == ["a_dir", "a_dir/summary.json", "file.txt"]
+    args = build_parser().parse_args(flags)
+    assert output_directory(args.output_dir, kind) == Path("out") / kind

@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pidoc_ros.core.config import SETTINGS
-from pidoc_ros.core.files import from_json, to_json, why_unwritable, write_whole
+from pidoc_ros.core.files import from_json, to_json, write_whole
 from pidoc_ros.core.identification import BASELINES
 from pidoc_ros.core.plant import PAPER_DT
 from pidoc_ros.lifecycle import ExitCode, stop_on_signals
@@ -43,12 +43,12 @@ from .compare_tables import tables_text, write_figure
 from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import Child, chosen_domain, start, stop_all
+from .refusals import COMPARE_RUN, LAST_ROS_DOMAIN, check_domain, check_output_directory
 
 AMPLITUDE = 2.0
 POLL_S = 0.2
 LOCAL_JOBS = 2
 CLUSTER_FIRST_DOMAIN = 101           # past the test suite's 10-99 (tests/conftest.py)
-LAST_ROS_DOMAIN = 232                # the highest ROS_DOMAIN_ID Fast DDS takes on Linux
 # where the runs on one host claim their domains (`claimed_domain`)
 DOMAIN_LOCKS = Path(tempfile.gettempdir()) / "pidoc_ros_domains"
 
@@ -271,8 +271,7 @@ def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain:
             if child.exited():
                 codes[run[0].name, run[1]] = code = child.process.wait()
                 del running[slot]
-                progress.run_finished("done" if code == 0 else f"failed (exit {code}, see "
-                                      f"{child.log_path})", _run_name(*run))
+                progress.run_finished(_ended(code, child.log_path), _run_name(*run))
         while pending and not stopping.is_set() and len(running) < args.jobs and not (
                 running and (pending[0][0].alone or any(r.alone for (r, _), _ in
                                                         running.values()))):
@@ -286,6 +285,15 @@ def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain:
             pending.clear()
         time.sleep(POLL_S)
     return codes
+
+
+def _ended(code: int, log: Path) -> str:
+    """How a run ended, in its progress line."""
+    if code == ExitCode.OK:
+        return "done"
+    if code == ExitCode.INTERRUPTED:
+        return "interrupted"
+    return f"failed (exit {code}, see {log})"
 
 
 def _run_name(row: Row, seed: int) -> str:
@@ -361,9 +369,7 @@ def run_rows_on_cluster(runs: list[tuple[Row, int]], args: argparse.Namespace,
             path.parent.mkdir(parents=True, exist_ok=True)
             write_whole(path, lambda partial, data=outcome.files[name]: partial.write_bytes(data))
         log = _run_dir(args.output_dir, row, seed) / "run.log"
-        progress.run_finished("done" if outcome.exit_code == 0 else
-                              f"failed (exit {outcome.exit_code}, see {log})",
-                              _run_name(row, seed))
+        progress.run_finished(_ended(outcome.exit_code, log), _run_name(row, seed))
 
     arguments = {(row.name, seed): (_row_arguments(row, seed, args),
                                     str(_run_dir(Path(), row, seed)), domains)
@@ -445,8 +451,9 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     rows = _check(parser, args)
-    if (problem := why_unwritable(args.output_dir, "directory")) is not None:
-        parser.error(f"--output-dir {args.output_dir}: {problem}")
+    check_output_directory(parser, "--output-dir", args.output_dir, COMPARE_RUN)
+    if args.domain_id is not None:
+        check_domain(parser, args.domain_id, "--domain-id")
     if args.run_row is not None:
         return run_row(ROWS[args.run_row], args)
     runs = [(row, seed) for row in rows
@@ -482,7 +489,9 @@ def main(argv=None) -> int:
     write_whole(args.output_dir / "comparison.json", lambda path: path.write_text(
         to_json({"command": command.strip(), "wall_s": elapsed, "rows": results})))
     write_figure(args.output_dir / "comparison.png", rows, results, args.output_dir)
-    failed = [_run_name(ROWS[name], seed) for (name, seed), code in codes.items() if code]
+    failed = [_run_name(ROWS[name], seed) for (name, seed), code in codes.items()
+              if code != ExitCode.OK and not (stopping.is_set() and
+                                              code == ExitCode.INTERRUPTED)]
     print(f"\n{len(codes)} runs in {elapsed:.1f} s"
           + (f"; failed: {', '.join(failed)}" if failed else "")
           + f"; tables, figure and logs in {args.output_dir}")

@@ -41,6 +41,7 @@ EPISODE_TIMEOUT_S = 300.0            # one episode, training included, on a busy
 SPIN_S = 0.1
 MODEL_WAIT_S = 300.0                 # a held lock-step waits this long for a window's model
 CHECK_S = 0.25                       # how often a wait looks at the children and the clock
+RESEND_S = 2.0                       # a reset unseen this long may be sent again (`_reset_sim`)
 TRUE_FIGURES = ("plant_rmse_x", "plant_max_abs_error")      # also on the truth, as true_*
 
 
@@ -242,6 +243,7 @@ class EpisodeRunner:
         self._references: dict[int, float] = {}        # stamp (ns) -> the controller's r
         self._truth: dict[int, float] = {}             # stamp (ns) -> the noise-free charge
         self._commands = 0
+        self._sim_statuses = 0
         self._drift_sent, self._drift_problem = False, None
         self._parameter = Parameter
         rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
@@ -352,13 +354,30 @@ class EpisodeRunner:
         return sum(not values.get("estimators_pending") for values in self._run.models.values())
 
     def _reset_sim(self, index: int) -> None:
+        """Reset the sim and wait for the effect, its status in episode `index`, rather than
+        for the reply, which rmw_fastrtps can drop (ros2/rmw_fastrtps#390). A reset is not
+        idempotent, so it is sent again only once two of the sim's statuses, RESEND_S apart
+        at least, have said the old episode since: the sim takes a request before its next
+        status, so the first one never reached it."""
         if not self._reset.wait_for_service(timeout_sec=10.0):
             raise LoopFailed(f"{self._reset.service_name} did not come up")
-        future = self._reset.call_async(self._trigger.Request())
-        self._wait(future.done, f"the reset before episode {index}", time.monotonic())
-        if not future.result().success:
-            raise LoopFailed(f"the reset before episode {index} failed: "
-                             f"{future.result().message}")
+        sent = None
+
+        def send() -> None:
+            nonlocal sent
+            self._reset.call_async(self._trigger.Request())
+            sent = (self._sim_statuses, time.monotonic())
+
+        def taken() -> bool:
+            episode = self._values(self._sim).get("episode", 0)
+            if episode > index:
+                raise LoopFailed(f"{tables.SIM_NODE} was reset twice before episode {index}")
+            if episode < index and self._sim_statuses - sent[0] >= 2 and \
+                    time.monotonic() - sent[1] >= RESEND_S:
+                send()
+            return episode == index
+        send()
+        self._wait(taken, f"the reset before episode {index}", time.monotonic())
 
     def _wait(self, condition: Callable[[], bool], what: str | Callable[[], str],
               since: float) -> None:
@@ -424,6 +443,7 @@ class EpisodeRunner:
         for status in msg.status:
             values = status_values(status)
             self._statuses[status.name] = (status.level[0], values)      # level: one byte
+            self._sim_statuses += status.name == self._sim
             if status.name == self._pidoc and self._progress is not None:
                 self._progress.update(values)
             if status.name == self._pidoc and "iterations" in values:

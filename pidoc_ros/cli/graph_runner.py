@@ -5,7 +5,6 @@ The commands only parse, choose where each node runs, and decide the exit code."
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -20,7 +19,6 @@ from pidoc_ros.ros import tables
 
 from .flags import check_setting_flags
 from .processes import (
-    SUMMARY,
     Child,
     chosen_domain,
     node_child,
@@ -29,6 +27,7 @@ from .processes import (
     stop_all,
 )
 from .progress import TrainingProgress
+from .refusals import check_device, check_domain, check_output_directory
 
 TURN_S = 0.2
 HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
@@ -295,37 +294,25 @@ def _count(status: dict, key: str, node: str) -> str:
 
 def begin(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list,
           kind: str) -> tuple[Path, int, list[int]]:
-    """What a command that runs the demo's graph does first: check its flags, make the
-    output directory (`output_directory`), pick the domain, and note SIGINT and SIGTERM
-    rather than die of them (the nodes are then stopped in order); (output directory,
-    domain, signals noted)."""
+    """What a command that runs the demo's graph does first: check its flags, its domain,
+    its device and its output directory (out/KIND by default, made here), and note SIGINT
+    and SIGTERM rather than die of them (the nodes are then stopped in order); (output
+    directory, domain, signals noted)."""
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
     check_setting_flags(parser, args, flags)
-    out = output_directory(parser, args.output_dir, kind)
-    out.mkdir(parents=True, exist_ok=True)
-    domain = args.domain_id if args.domain_id is not None else chosen_domain(1)
+    domain, given_as = (args.domain_id, "--domain-id") if args.domain_id is not None else \
+        (chosen_domain(1), "ROS_DOMAIN_ID")
+    check_domain(parser, domain, given_as)
+    check_device(parser, args.device)
+    out = output_directory(args.output_dir, kind)
+    check_output_directory(parser, "--output-dir", out, kind)
     return out, domain, stop_on_signals()
 
 
-def output_directory(parser: argparse.ArgumentParser, given: Path | None, kind: str) -> Path:
-    """--output-dir, or out/KIND; refused if it holds another kind of run's results."""
-    out = given if given is not None else Path("out") / kind
-    if (earlier := _run_kind(out / SUMMARY)) not in (None, kind):
-        parser.error(f"--output-dir {out} holds the results of a {earlier} run "
-                     f"({SUMMARY} says so), which this {kind} run would overwrite in part: "
-                     "give another --output-dir, or remove that one")
-    return out
-
-
-def _run_kind(summary: Path) -> str | None:
-    """The kind of run whose results a directory holds (its summary's "run"), if any."""
-    try:
-        return json.loads(summary.read_text()).get("run", "unknown")
-    except FileNotFoundError:
-        return None
-    except (OSError, ValueError, AttributeError):
-        return "unknown"
+def output_directory(given: Path | None, kind: str) -> Path:
+    """--output-dir, or out/KIND: each kind of run has its own."""
+    return given if given is not None else Path("out") / kind
 
 
 def write_summary(path: Path, kind: str, outcome: str, rows: list[dict], seen: Observed,

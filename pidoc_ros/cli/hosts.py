@@ -291,11 +291,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.cut_s < 0:
         parser.error(f"--cut-s must be >= 0 (got {args.cut_s})")
+    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS, HOSTS_RUN)
     if shutil.which("ip") is None:
         print("pidoc-hosts: cannot make network namespaces: no `ip` (iproute2)",
               file=sys.stderr)
         return ExitCode.NO_NAMESPACES
-    out, domain, stopping = begin(parser, args, SIM_FLAGS + PIDOC_FLAGS, HOSTS_RUN)
     remove_stale()
     network = Network(str(os.getpid()))
     try:

@@ -36,7 +36,7 @@ import numpy as np
 
 from pidoc_ros.core.baselines import baseline_estimates, timed
 from pidoc_ros.core.control import model_problem
-from pidoc_ros.core.files import to_json, why_unwritable, write_whole
+from pidoc_ros.core.files import to_json, write_whole
 from pidoc_ros.core.identification import (
     CHANNELS,
     ESTIMATOR_NAMES,
@@ -53,6 +53,7 @@ from sim_node.lockstep import Loop, drift_from, lockstep
 
 from . import compare
 from .flags import OneLineParser
+from .refusals import IDENTIFY_RUN, check_output_directory
 
 PLANT_MU = 1.5
 AMPLITUDE = 2.0
@@ -309,8 +310,7 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[s
             parser.error(f"{flag} must be >= 1 (got {value})")
     if args.first_seed < 0:
         parser.error(f"--first-seed must be >= 0 (got {args.first_seed})")
-    if (problem := why_unwritable(args.output_dir, "directory")) is not None:
-        parser.error(f"--output-dir {args.output_dir}: {problem}")
+    check_output_directory(parser, "--output-dir", args.output_dir, IDENTIFY_RUN)
     return estimators
 
 

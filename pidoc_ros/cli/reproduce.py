@@ -17,7 +17,6 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
-from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.paper.cluster import Cluster, ClusterError
 from pidoc_ros.paper.experiments import EXPERIMENTS
@@ -25,6 +24,7 @@ from pidoc_ros.paper.report import write_outputs
 from pidoc_ros.paper.sweep import SweepOutcome, planned_runs, sweep
 
 from .flags import OneLineParser, add_setting_flags
+from .refusals import REPRODUCE_RUN, check_output_directory
 
 SWEEP_SETTINGS = [SETTINGS["max_iter"], SETTINGS["dtype"], SETTINGS["reduction"],
                   SETTINGS["optimizer"]]
@@ -93,8 +93,7 @@ def main(argv=None) -> int:
         base = base_config(args)
     except ConfigError as error:
         parser.error(str(error))
-    if (problem := why_unwritable(args.out, "directory")) is not None:
-        parser.error(f"--out {args.out}: {problem}")
+    check_output_directory(parser, "--out", args.out, REPRODUCE_RUN)
     cluster = None
     if args.scheduler is not None:
         try:
