@@ -451,9 +451,9 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     rows = _check(parser, args)
-    check_output_directory(parser, "--output-dir", args.output_dir, COMPARE_RUN)
     if args.domain_id is not None:
         check_domain(parser, args.domain_id, "--domain-id")
+    check_output_directory(parser, "--output-dir", args.output_dir, COMPARE_RUN)
     if args.run_row is not None:
         return run_row(ROWS[args.run_row], args)
     runs = [(row, seed) for row in rows
