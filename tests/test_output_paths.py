@@ -197,3 +197,9 @@ def test_each_kind_of_demo_run_has_its_own_default_directory(flags, kind):
 
     args = build_parser().parse_args(flags)
     assert output_directory(args.output_dir, kind) == Path("out") / kind
+
+
+def test_the_refusal_names_the_other_run_with_its_article(tmp):
+    leave_results(tmp / "a_dir", "identify")
+    assert "holds the results of an identify run (results.json says so)" in refusal(
+        ["pidoc_ros.cli.demo", "--output-dir", str(tmp / "a_dir")], tmp)

@@ -32,7 +32,8 @@ def check_output_directory(parser: argparse.ArgumentParser, flag: str, directory
     if (problem := why_unwritable(directory, "directory")) is not None:
         parser.error(f"{flag} {directory}: {problem}")
     if (earlier := run_kind(directory)) not in (None, kind):
-        parser.error(f"{flag} {directory} holds the results of a {earlier} run "
+        article = "an" if earlier[0] in "aeiou" else "a"
+        parser.error(f"{flag} {directory} holds the results of {article} {earlier} run "
                      f"({RUN_FILES.get(earlier, SUMMARY)} says so), which this {kind} run "
                      f"would overwrite in part: give another {flag}, or remove that one")
 
