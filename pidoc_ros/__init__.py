@@ -16,6 +16,12 @@ stepping (the lock-step loop in one process), never its node.
 
 import os
 
+from pidoc_ros.lifecycle import guard_module_start
+
+# `python -m pidoc_ros.ros.pidoc_node` (as the commands start the nodes): Ctrl-C while the
+# module's imports load torch is one line and exit code 130, as for the console scripts
+guard_module_start()
+
 # MKL (inside torch) otherwise picks its thread count and code path per call, by load and
 # alignment, which sums products in another order from one process to the next: a source of
 # seeded runs that differ between processes. MKL reads these once, at its first call.

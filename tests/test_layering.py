@@ -27,7 +27,7 @@ ALLOWED = {                       # a module under the key may import project mo
                       "pidoc_ros.ros", SHARED),
     "pidoc_ros.cli": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper",
                       "pidoc_ros.ros", "pidoc_ros.cli", SHARED),
-    "pidoc_ros": (),
+    "pidoc_ros": (SHARED,),          # the package's start-up guard, the console scripts
     "sim_node": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", "sim_node", SHARED),
 }
 SIM_PURE = ("sim_node.vdp", "sim_node.pacing", "sim_node.inputs", "sim_node.outbox",

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
 from pidoc_ros.core.files import why_unwritable
-from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.lifecycle import ExitCode, start_up_done
 from pidoc_ros.paper.cluster import Cluster, ClusterError
 from pidoc_ros.paper.experiments import EXPERIMENTS
 from pidoc_ros.paper.report import write_outputs
@@ -107,6 +107,7 @@ def main(argv=None) -> int:
     runs_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cells, distinct = planned_runs(names, base, args.seeds)
+    start_up_done()                     # a Ctrl-C from here on stops the sweep in order
     try:
         with cluster or nullcontext():
             failures = sweep(distinct, runs_dir, args.jobs, sys.stderr,

@@ -8,7 +8,7 @@ import time
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
 from pidoc_ros.core.files import to_json, why_unwritable
-from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.lifecycle import ExitCode, start_up_done
 
 from .flags import OneLineParser, add_setting_flags
 
@@ -46,6 +46,7 @@ def main(argv=None) -> int:
             parser.error(f"{option} {path}: {problem}")
     from pidoc_ros.core.offline import run_offline  # torch loads once the flags are good
 
+    start_up_done()                     # a Ctrl-C from here on stops the training
     try:
         run = run_offline(cfg, progress=None if args.quiet else _progress_printer())
     except KeyboardInterrupt:
