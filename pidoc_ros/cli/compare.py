@@ -41,7 +41,7 @@ from pidoc_ros.paper.sweep import SweepProgress
 
 from .compare_tables import tables_text, write_figure
 from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
-from .flags import OneLineParser, add_setting_flags, check_setting_flags
+from .flags import OneLineParser, add_setting_flags, check_security, check_setting_flags
 from .processes import Child, chosen_domain, start, stop_all
 
 AMPLITUDE = 2.0
@@ -445,6 +445,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     rows = _check(parser, args)
+    check_security(parser)
     if (problem := why_unwritable(args.output_dir, "directory")) is not None:
         parser.error(f"--output-dir {args.output_dir}: {problem}")
     if args.run_row is not None:

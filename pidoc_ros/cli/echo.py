@@ -22,7 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from pidoc_ros.lifecycle import ExitCode, stop_on_signals
 
-from .flags import OneLineParser
+from .flags import OneLineParser, check_security
 
 TRUNCATE = 128
 
@@ -151,7 +151,9 @@ def subscribe_and_spin(node: Node, executor, args: argparse.Namespace, topic: st
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    check_security(parser)
     topic = args.topic if args.topic.startswith("/") else "/" + args.topic
     stopping = stop_on_signals()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)

@@ -1,11 +1,14 @@
 """Command-line flags made from settings: the name with dashes, the setting's default, rule
-and help, so that no command retypes them; and a parser whose errors are one line."""
+and help, so that no command retypes them; a parser whose errors are one line; and the check
+of the security settings that a command starting a graph makes first."""
 from __future__ import annotations
 
 import argparse
 import math
 
+from pidoc_ros.core.security import security_refusal
 from pidoc_ros.core.settings import Setting
+from pidoc_ros.lifecycle import ExitCode
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -43,6 +46,13 @@ def check_setting_flags(parser: argparse.ArgumentParser, args: argparse.Namespac
         problem = setting.problem(getattr(args, setting.name))
         if problem is not None:
             parser.error(f"{flag(setting)} {problem}")
+
+
+def check_security(parser: argparse.ArgumentParser) -> None:
+    """Refuse, in one line and before anything starts, the security settings that rcl or
+    Fast DDS would refuse in every node of the graph (`security_refusal`)."""
+    if (refusal := security_refusal(parser.prog)) is not None:
+        parser.exit(ExitCode.BAD_START, f"{parser.prog}: {refusal}\n")
 
 
 def _shown(value) -> str:

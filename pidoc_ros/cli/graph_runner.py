@@ -18,7 +18,7 @@ from pidoc_ros.core.text import cell, markdown_table
 from pidoc_ros.lifecycle import stop_on_signals
 from pidoc_ros.ros import tables
 
-from .flags import check_setting_flags
+from .flags import check_security, check_setting_flags
 from .processes import (
     SUMMARY,
     Child,
@@ -299,6 +299,7 @@ def begin(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list
     output directory (`output_directory`), pick the domain, and note SIGINT and SIGTERM
     rather than die of them (the nodes are then stopped in order); (output directory,
     domain, signals noted)."""
+    check_security(parser)
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
     check_setting_flags(parser, args, flags)

@@ -3,6 +3,8 @@
     pidoc-node --help                  the parameters (name, default, rule, meaning); no node
     pidoc-node --ros-args -p window:=1 one line on stderr, exit code 2
     pidoc-node -p window:=500          the usage line and why, exit code 2 (no --ros-args)
+    ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce pidoc-node
+                                       why security cannot be had, one line, exit code 2
 
 The signals only set a flag: the executor finishes the callback it is in, the node's
 `close()` stops its worker, and only then does the context go (rclpy's own handlers would
@@ -33,6 +35,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from pidoc_ros.core.security import security_refusal
 from pidoc_ros.lifecycle import (
     STOP_SIGNALS,
     TEARDOWN_LIMIT_S,
@@ -141,7 +144,8 @@ def run_node(node_class: type[Node], args: list[str] | None = None, *,
         print(usage(node_class, prog).splitlines()[0], file=sys.stderr)
         return _refuse(name, f"unknown arguments {' '.join(others)} (ROS arguments go after "
                              "--ros-args; --help lists the parameters)")
-    problem = ros_arguments_problem(args[1:], name, {s.name for s in node_class.PARAMETERS})
+    problem = ros_arguments_problem(args[1:], name, {s.name for s in node_class.PARAMETERS}) \
+        or security_refusal(name, ros_enclave(args[1:]))
     if problem is not None:
         return _refuse(name, problem)
 
@@ -192,6 +196,20 @@ def outside_ros_arguments(args: list[str]) -> list[str]:
         elif not inside:
             outside.append(arg)
     return outside
+
+
+def ros_enclave(args: list[str]) -> str:
+    """The enclave that `--ros-args --enclave NAME` (or -e) gives, as rcl reads it; "/"
+    without, as rcl takes then."""
+    enclave, inside = "/", False
+    for index, arg in enumerate(args):
+        if arg == "--ros-args":
+            inside = True
+        elif arg == "--":
+            inside = False
+        elif inside and arg in ("-e", "--enclave") and index + 1 < len(args):
+            enclave = args[index + 1]
+    return enclave
 
 
 def ros_arguments_problem(args: list[str], node: str, known: set[str]) -> str | None:
