@@ -43,7 +43,13 @@ from .compare_tables import tables_text, write_figure
 from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
 from .flags import OneLineParser, add_setting_flags, check_setting_flags
 from .processes import Child, chosen_domain, start, stop_all
-from .refusals import COMPARE_RUN, LAST_ROS_DOMAIN, check_domain, check_output_directory
+from .refusals import (
+    COMPARE_RUN,
+    LAST_ROS_DOMAIN,
+    check_domain,
+    check_output_directory,
+    check_security,
+)
 
 AMPLITUDE = 2.0
 POLL_S = 0.2
@@ -451,6 +457,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     rows = _check(parser, args)
+    check_security(parser)
     if args.domain_id is not None:
         check_domain(parser, args.domain_id, "--domain-id")
     check_output_directory(parser, "--output-dir", args.output_dir, COMPARE_RUN)

@@ -1,5 +1,6 @@
 """Command-line flags made from settings: the name with dashes, the setting's default, rule
-and help, so that no command retypes them; and a parser whose errors are one line."""
+and help, so that no command retypes them; a parser whose errors are one line; and the check
+of the security settings that a command starting a graph makes first."""
 from __future__ import annotations
 
 import argparse

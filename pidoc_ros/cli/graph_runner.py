@@ -27,7 +27,7 @@ from .processes import (
     stop_all,
 )
 from .progress import TrainingProgress
-from .refusals import check_device, check_domain, check_output_directory
+from .refusals import check_device, check_domain, check_output_directory, check_security
 
 TURN_S = 0.2
 HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
@@ -294,10 +294,11 @@ def _count(status: dict, key: str, node: str) -> str:
 
 def begin(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list,
           kind: str) -> tuple[Path, int, list[int]]:
-    """What a command that runs the demo's graph does first: check its flags, its domain,
-    its device and its output directory (out/KIND by default, made here), and note SIGINT
-    and SIGTERM rather than die of them (the nodes are then stopped in order); (output
-    directory, domain, signals noted)."""
+    """What a command that runs the demo's graph does first: check its security settings,
+    flags, domain, device and output directory (out/KIND by default, made here), and note
+    SIGINT and SIGTERM rather than die of them (the nodes are then stopped in order);
+    (output directory, domain, signals noted)."""
+    check_security(parser)
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
     check_setting_flags(parser, args, flags)

@@ -1,6 +1,7 @@
-"""What a command refuses before it starts anything, each as its parser's one-line error:
-an output directory it cannot write, or one that holds another kind of run's results; a ROS
-domain Fast DDS cannot open; a device this machine does not have."""
+"""What a command refuses before it starts anything, each in one line: an output directory
+it cannot write, or one that holds another kind of run's results; a ROS domain Fast DDS
+cannot open; a device this machine does not have; security that rcl or Fast DDS would
+refuse."""
 from __future__ import annotations
 
 import argparse
@@ -10,6 +11,8 @@ import sys
 from pathlib import Path
 
 from pidoc_ros.core.files import why_unwritable
+from pidoc_ros.core.security import security_refusal
+from pidoc_ros.lifecycle import ExitCode
 
 from .processes import ADAPTIVE_RUN, CLOSED_LOOP_RUN, DEMO_RUN, HOSTS_RUN, SUMMARY
 
@@ -68,3 +71,10 @@ def check_device(parser: argparse.ArgumentParser, device: str) -> None:
     said = (probe.stdout + probe.stderr).strip()
     if said:
         parser.error(said.splitlines()[-1])
+
+
+def check_security(parser: argparse.ArgumentParser) -> None:
+    """Refuse, in one line and before anything starts, the security settings that rcl or
+    Fast DDS would refuse in every node of the graph (`security_refusal`)."""
+    if (refusal := security_refusal(parser.prog)) is not None:
+        parser.exit(ExitCode.BAD_START, f"{parser.prog}: {refusal}\n")
