@@ -20,8 +20,9 @@ from pidoc_ros.core.text import cell, markdown_row, markdown_table
 from pidoc_ros.ros import tables
 
 from .episodes import MODEL_WAIT_S, LoopSpec, finish, run_loop, window_figures
-from .processes import ADAPTIVE_RUN, SUMMARY, Child
+from .processes import Child
 from .progress import TrainingProgress
+from .refusals import ADAPTIVE_RUN, SUMMARY
 
 HEADER = ["window", "t (s)", "network's mu_hat", "least squares' mu_hat", "weak form's mu_hat",
           "output error's mu_hat", "mu_model in force", "plant RMSE vs Lam sin t / Lam",

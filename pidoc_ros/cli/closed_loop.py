@@ -17,8 +17,8 @@ from pathlib import Path
 from pidoc_ros.core.text import cell
 
 from .episodes import Episode, LoopSpec, finish, run_loop
-from .processes import CLOSED_LOOP_RUN
 from .progress import TrainingProgress
+from .refusals import CLOSED_LOOP_RUN
 
 HEADER = ("| episode | the plant follows | plant RMSE vs Lam sin t | / Lam | max abs e | RMSE vs "
           "reference | effort RMS / max, whole episode | commands missed | trained on this "

@@ -35,11 +35,7 @@ from .graph_runner import (
     write_summary,
 )
 from .processes import (
-    ADAPTIVE_RUN,
     BAG,
-    CLOSED_LOOP_RUN,
-    DEMO_RUN,
-    SUMMARY,
     Child,
     graph_environment,
     print_recording,
@@ -47,6 +43,7 @@ from .processes import (
     start,
     stop_all,
 )
+from .refusals import ADAPTIVE_RUN, CLOSED_LOOP_RUN, DEMO_RUN, SUMMARY
 
 CONTROLLER_FLAGS = demo_settings(tables.CONTROLLER_PARAMETERS,
                                  ("law", "kp", "kd", "mu_model", "u_max"))

@@ -46,8 +46,9 @@ from .graph_runner import (
     summary_rows,
     write_summary,
 )
-from .processes import HOSTS_RUN, SUMMARY, Child, graph_environment, start, stop_all
+from .processes import Child, graph_environment, start, stop_all
 from .progress import TrainingProgress
+from .refusals import HOSTS_RUN, SUMMARY
 
 OPERATOR = "operator"               # the host this command follows the graph from
 HOSTS = (tables.SIM_NODE, tables.PIDOC_NODE, tables.MONITOR_NODE, OPERATOR)

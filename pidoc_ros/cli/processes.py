@@ -30,8 +30,6 @@ MODULES = {tables.SIM_NODE: "sim_node.node", tables.PIDOC_NODE: "pidoc_ros.ros.p
            tables.CONTROLLER_NODE: "pidoc_ros.ros.controller_node"}
 RECORDER = tables.RECORDER_NODE
 BAG = "bag"                         # a command's recording of its run, in its output directory
-SUMMARY = "summary.json"            # and how it went; its "run" names the kind of run:
-DEMO_RUN, CLOSED_LOOP_RUN, ADAPTIVE_RUN, HOSTS_RUN = "demo", "closed_loop", "adaptive", "hosts"
 
 
 @dataclass

@@ -14,9 +14,9 @@ from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.core.security import security_refusal
 from pidoc_ros.lifecycle import ExitCode
 
-from .processes import ADAPTIVE_RUN, CLOSED_LOOP_RUN, DEMO_RUN, HOSTS_RUN, SUMMARY
-
 LAST_ROS_DOMAIN = 232                # the highest ROS_DOMAIN_ID Fast DDS takes on Linux
+SUMMARY = "summary.json"             # how a graph command's run went; its "run" names the kind
+DEMO_RUN, CLOSED_LOOP_RUN, ADAPTIVE_RUN, HOSTS_RUN = "demo", "closed_loop", "adaptive", "hosts"
 COMPARE_RUN, IDENTIFY_RUN, REPRODUCE_RUN = "compare", "identify", "reproduce"
 # the file that tells each kind of run's output directory (the demo's kinds name theirs in
 # the summary's "run")
