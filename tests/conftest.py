@@ -99,6 +99,34 @@ def pytest_runtest_makereport(item, call):
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+class UnmarkedGraphTest(Exception):
+    """A test outside the `graph` tier started a process or a ROS node."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """A test not marked `graph` may start no process (a node, a command, a compiler, a
+    worker) and no rclpy context, nor may the fixtures it sets up: `-m "not graph"` is then
+    the unit tier, by construction."""
+    if item.get_closest_marker("graph") is not None:
+        yield
+        return
+    import multiprocessing.util
+    import subprocess
+
+    import rclpy.context
+
+    def refuse(*_args, **_kwargs):
+        raise UnmarkedGraphTest(f"{item.nodeid} starts a process or a ROS node: mark it "
+                                "@pytest.mark.graph (or its module: pytestmark)")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(subprocess.Popen, "_execute_child", refuse)
+        patch.setattr(os, "fork", refuse)
+        patch.setattr(multiprocessing.util, "spawnv_passfds", refuse)
+        patch.setattr(rclpy.context.Context, "init", refuse)
+        yield
+
+
 # the network's two paths, for the tests that run on both (torch imported only here)
 def fused_available():
     """Skips the test where the kernel cannot be (no C compiler to build it at install, or

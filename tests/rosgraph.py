@@ -28,6 +28,20 @@ def start_node(name: str, namespace: str | None = None, **params) -> subprocess.
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
+def run(node: str, *args, env=None, timeout=60) -> subprocess.CompletedProcess:
+    """A node's command line, run to its end (--help, a refusal)."""
+    return subprocess.run([sys.executable, "-m", NODES[node], *args], capture_output=True,
+                          text=True, timeout=timeout, env=env)
+
+
+def one_line_refusal(done) -> str:
+    """The one line a refused start prints, with exit code 2 and no traceback."""
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    return lines[0]
+
+
 # (command, exit code, output) of each node stopped during the current test, shown beside
 # its failure (conftest.py): a node's own log is often what says why a wait timed out
 STOPPED: list[tuple[str, int | None, str]] = []

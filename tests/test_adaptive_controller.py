@@ -203,6 +203,7 @@ REFUSED = [
 ]
 
 
+@pytest.mark.graph
 def test_the_controller_follows_the_estimates_of_its_source_and_refuses_impossible_ones(
         adaptive):
     ctl = adaptive
@@ -255,6 +256,7 @@ def test_the_controller_follows_the_estimates_of_its_source_and_refuses_impossib
     assert "not in use while mu_source = pinn" in output
 
 
+@pytest.mark.graph
 def test_a_baseline_fed_controller_takes_its_window_before_the_network_and_once():
     ctl = Controller("/baseline", mu_source="output_error", wait_for_model=1)
     try:
@@ -275,6 +277,7 @@ def test_a_baseline_fed_controller_takes_its_window_before_the_network_and_once(
         ctl.stop()
 
 
+@pytest.mark.graph
 def test_with_mu_source_parameter_the_models_change_nothing():
     ctl = Controller("/fixed", mu_model=1.3, wait_for_model=1)        # never waits here
     try:
@@ -298,6 +301,7 @@ def command_times(ctl: Controller) -> list[float]:
     return [round(seconds(c.header.stamp), 6) for c in ctl.listener.messages["command"]]
 
 
+@pytest.mark.graph
 def test_every_third_answer_waits_for_a_new_estimate_and_those_after_it_wait_behind_it():
     ctl = Controller("/waiting", mu_source="pinn", wait_for_model=3)
     try:
@@ -349,6 +353,7 @@ def test_every_third_answer_waits_for_a_new_estimate_and_those_after_it_wait_beh
     assert re.search(released.format("0.09", "as waiting for models is off"), output)
 
 
+@pytest.mark.graph
 def test_a_stray_is_answered_but_not_counted_so_the_hold_stays_on_the_windows_last_sample():
     ctl = Controller("/stray_wait", mu_source="pinn", wait_for_model=3)
     try:
@@ -377,6 +382,7 @@ def test_window_ends_count_the_samples_pidoc_keeps():
         False, False, False, False, True, True]
 
 
+@pytest.mark.graph
 def test_past_model_wait_timeout_the_held_answer_goes_with_the_model_in_use():
     ctl = Controller("/timeout", mu_source="pinn", wait_for_model=3, model_wait_timeout=0.5)
     try:

@@ -16,6 +16,8 @@ from pidoc_ros.core.files import from_json
 from pidoc_ros.core.metrics import plant_tracking
 from sim_node.lockstep import drift_from
 
+pytestmark = pytest.mark.graph
+
 SMALL_IDENTIFY = ["--layers", "2", "--neurons", "16", "--max-iter", "400"]
 PLANT_MU = 1.5
 

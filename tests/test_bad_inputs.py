@@ -24,13 +24,14 @@ from rosgraph import (
     assert_alive,
     count,
     latest_status,
+    one_line_refusal,
     reply,
+    run,
     start_node,
     stop_cleanly_together,
 )
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from test_node_command_line import one_line_refusal, run
 from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.online.samples import CONFIRM_SAMPLES
@@ -42,6 +43,8 @@ from pidoc_ros.ros.graph import (
     SAMPLE_QOS,
 )
 from pidoc_ros.ros.messages import NANO, nanoseconds, seconds, to_time
+
+pytestmark = pytest.mark.graph
 
 DT, AMPLITUDE, WINDOW = 0.01, 2.0, 20
 GOOD = 2                    # good samples sent after each case's bad ones

@@ -28,6 +28,8 @@ from pidoc_ros.online.samples import CONFIRM_SAMPLES
 from pidoc_ros.ros.graph import COMMAND_QOS, DIAGNOSTICS_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import to_time, trajectory_msg
 
+pytestmark = pytest.mark.graph
+
 NS, DT, AMPLITUDE, START = "/bad_trajectories", 0.01, 2.0, 100.0
 SAMPLES, POINTS = 40, 11              # the samples sent; the points of a good trajectory
 WAIT_S = 30.0

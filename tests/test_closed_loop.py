@@ -14,6 +14,8 @@ from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.ros.graph import COMMAND_QOS, DIAGNOSTICS_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import seconds
 
+pytestmark = pytest.mark.graph
+
 DT, DURATION, AMPLITUDE = 0.01, 12.0, 2.0
 SAMPLES = int(round(DURATION / DT)) + 1
 

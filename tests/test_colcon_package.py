@@ -31,7 +31,7 @@ from catkin_pkg.package import parse_package
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 from packaging.version import Version
-from test_layering import PACKAGES, imports_of, module_name
+from sources import PACKAGES, imports_of, module_name
 
 ROOT = Path(__file__).resolve().parent.parent
 PROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
@@ -286,16 +286,19 @@ def built_as_the_docs_say(request, tmp_path_factory):
     return venv, jazzy, install, sourced_environment(setup, install / "setup.sh", env=env)
 
 
+@pytest.mark.graph
 def test_colcon_writes_nothing_into_the_sources(colcon_build):
     source, copied, *_ = colcon_build
     assert files_under(source) == copied
 
 
+@pytest.mark.graph
 def test_the_package_installs_its_marker_and_manifest_itself(colcon_build):
     """colcon-ros adds both when a package does not, with a warning that it will stop."""
     assert "doesn't explicitly install" not in colcon_build[3], colcon_build[3]
 
 
+@pytest.mark.graph
 def test_the_install_has_the_marker_the_manifest_the_benchmark_and_the_dds_profile(colcon_build):
     prefix = colcon_build[2] / "pidoc_ros"
     assert (prefix / "share/ament_index/resource_index/packages/pidoc_ros").is_file()
@@ -306,6 +309,7 @@ def test_the_install_has_the_marker_the_manifest_the_benchmark_and_the_dds_profi
     assert (site / "pidoc_ros/ros/fastdds.xml").is_file()
 
 
+@pytest.mark.graph
 def test_the_install_has_the_metadata_of_pyproject_and_setup_cfg(colcon_build):
     prefix = colcon_build[2] / "pidoc_ros"
     site = prefix / SITE_PACKAGES
@@ -314,12 +318,14 @@ def test_the_install_has_the_metadata_of_pyproject_and_setup_cfg(colcon_build):
         == (PROJECT["version"], PROJECT["description"], SETUP_CFG["metadata"]["license"])
 
 
+@pytest.mark.graph
 def test_every_console_script_is_an_executable_where_ros2_run_looks(colcon_build):
     executables = colcon_build[2] / "pidoc_ros" / "lib" / "pidoc_ros"
     found = {path.name for path in executables.iterdir() if os.access(path, os.X_OK)}
     assert found == set(PROJECT["scripts"])
 
 
+@pytest.mark.graph
 def test_the_installed_node_runs_from_the_install_not_the_editable_checkout(colcon_build):
     """As `ros2 run` does: the package's prefix from the ament index, then its lib/pidoc_ros."""
     install = colcon_build[2]
@@ -339,6 +345,7 @@ def test_the_installed_node_runs_from_the_install_not_the_editable_checkout(colc
                                  env, install.parent)
 
 
+@pytest.mark.graph
 def test_the_scripts_that_colcon_installs_from_the_docs_venv_name_its_python(
         built_as_the_docs_say):
     """The Python that ran colcon, whose venv has torch: not the one of `colcon` on PATH."""
@@ -348,6 +355,7 @@ def test_the_scripts_that_colcon_installs_from_the_docs_venv_name_its_python(
     assert {path.read_text().splitlines()[0] for path in scripts} == {f"#!{venv}/bin/python"}
 
 
+@pytest.mark.graph
 def test_the_node_runs_as_ros2_run_runs_it_after_the_docs_steps(built_as_the_docs_say):
     """`ros2 run pidoc_ros pidoc-node` executes lib/pidoc_ros/pidoc-node of the package's
     prefix in the ament index (ros2cli runs on the system's Python), as it is: its shebang
@@ -364,6 +372,7 @@ def test_the_node_runs_as_ros2_run_runs_it_after_the_docs_steps(built_as_the_doc
                                  install.parent)
 
 
+@pytest.mark.graph
 def test_the_docs_node_takes_pidoc_ros_from_the_install_torch_from_the_venv_ros_from_jazzy(
         built_as_the_docs_say):
     """Its Python (the shebang's) in the same shell: the package from the install, not the

@@ -57,6 +57,7 @@ def test_cuda_without_one_is_refused_before_anything_trains_with_what_to_do():
         assert str(error.value).endswith("; install the CUDA build, README)")
 
 
+@pytest.mark.graph
 def test_a_cpu_configuration_does_not_load_torch():
     """pidoc-train checks its flags before the seconds that loading torch takes."""
     check = ("import sys; from pidoc_ros.core.config import PidocConfig; PidocConfig(); "

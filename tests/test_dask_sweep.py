@@ -63,6 +63,7 @@ def assert_same_arrays(first, second) -> None:
             assert np.array_equal(a[name], b[name], equal_nan=True), name
 
 
+@pytest.mark.graph
 def test_a_sweep_on_the_cluster_writes_what_a_local_one_does(scheduler, tmp_path, capsys):
     # the local runs as pidoc-reproduce plans them at its default --jobs (the cores, one
     # torch thread each), without its report
@@ -87,6 +88,7 @@ def test_a_sweep_on_the_cluster_writes_what_a_local_one_does(scheduler, tmp_path
     assert f"pidoc-reproduce --experiment initial --scheduler {scheduler} --max-iter 3" in report
 
 
+@pytest.mark.graph
 def test_runs_done_are_not_sent_to_the_cluster(scheduler, tmp_path):
     _, distinct = planned_runs(["initial"], PidocConfig(max_iter=3, threads=1), [0])
     with Cluster(scheduler) as cluster:
@@ -104,6 +106,7 @@ def test_runs_done_are_not_sent_to_the_cluster(scheduler, tmp_path):
         f"{missing}.json", f"{missing}.npz"}
 
 
+@pytest.mark.graph
 def test_a_failed_run_on_the_cluster_is_reported_and_the_others_go_on(scheduler, tmp_path):
     good = PidocConfig(layers=1, neurons=4, max_iter=2, threads=1)
     diverging = good.replace(amplitude=1e39)          # x_D overflows float32: the loss is inf
@@ -116,6 +119,7 @@ def test_a_failed_run_on_the_cluster_is_reported_and_the_others_go_on(scheduler,
     assert load_result(tmp_path, diverging) is None
 
 
+@pytest.mark.graph
 def test_a_stop_reaches_a_training_on_its_worker(scheduler):
     from pidoc_ros.paper.sweep import execute
 
@@ -129,6 +133,7 @@ def test_a_stop_reaches_a_training_on_its_worker(scheduler):
     assert key == "endless" and files is None and failure.startswith("RunStopped")
 
 
+@pytest.mark.graph
 def test_ctrl_c_stops_the_runs_on_the_workers_too(scheduler, tmp_path):
     """SIGINT to the command's process group, as a terminal sends it, once its runs are on
     the workers: it ends with 130, every run file there is whole, and the workers are free
@@ -171,6 +176,7 @@ def _compare(arguments: list[str]) -> str:
     return done.stdout
 
 
+@pytest.mark.graph
 def test_compare_on_the_cluster_gives_the_figures_of_a_local_run(scheduler, tmp_path):
     _compare(["--jobs", "2", "--domain-id", _domain(2), "--output-dir", str(tmp_path / "local")])
     shown = _compare(["--scheduler", scheduler, "--domain-id", _domain(4),
@@ -225,6 +231,7 @@ class SetAfter:
         return self.left < 0
 
 
+@pytest.mark.graph
 def test_a_run_that_outlives_its_task_keeps_its_domain():
     """The run's process inherits the claim: a graph left by a dead worker keeps its domain
     until it ends."""

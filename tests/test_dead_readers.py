@@ -17,6 +17,8 @@ import pytest
 
 from pidoc_ros.cli.processes import RECORDER, STOP_GRACE_S
 
+pytestmark = pytest.mark.graph
+
 # an episode of ~10 s at the lock-step's ~2000 steps a second, ten of pidoc's status periods:
 # the kill comes at its first status that counts samples, well inside the episode (at 2000
 # samples a quiet machine ran the whole episode before that first status)

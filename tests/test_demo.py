@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -3,6 +3,7 @@ import sys
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph import Listener
@@ -54,6 +55,7 @@ def echo(*args):
                           text=True, timeout=60)
 
 
+@pytest.mark.graph
 def test_echo_replays_a_latched_topic_to_a_late_reader():
     listener = Listener("latched_publisher")
     try:
@@ -95,6 +97,7 @@ def test_a_policy_only_some_publishers_offer_is_not_asked_for_and_that_is_said(c
                                        "be lost\n")
 
 
+@pytest.mark.graph
 def test_echo_gives_up_on_a_topic_nobody_publishes():
     done = echo("/nobody/here", "--timeout", "2")
     assert done.returncode == 1 and "no publisher of /nobody/here" in done.stderr

@@ -15,6 +15,8 @@ from pidoc_ros.cli import episodes
 from pidoc_ros.cli.episodes import LoopSpec, run_loop
 from pidoc_ros.core.plant import PAPER_DT
 
+pytestmark = pytest.mark.graph
+
 SAMPLES = 300
 EPISODES = 2
 TIMEOUT_S = 60.0                     # the runner's own is 300 s; a lost reply waited it out

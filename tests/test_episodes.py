@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from pidoc_ros.core.files import from_json
 
@@ -28,6 +29,7 @@ def _run(command: list[str]) -> subprocess.CompletedProcess:
     return done
 
 
+@pytest.mark.graph
 def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(tmp_path):
     done = _run(["pidoc_ros.cli.demo", "--closed-loop", "--episodes", "2", "--window",
                  str(SAMPLES), "--real-time-factor", "0", *SMALL_PIDOC, "--output-dir",
@@ -66,6 +68,7 @@ def test_closed_loop_demo_runs_episodes_that_follow_the_last_trained_trajectory(
         assert "Traceback" not in log.read_text()
 
 
+@pytest.mark.graph
 def test_compare_runs_its_rows_side_by_side_and_writes_the_table(tmp_path):
     rows = "uncontrolled,feedback_linearization,pidoc_paper"
     done = _run(["pidoc_ros.cli.compare", "--rows", rows, "--episodes", "1", "--samples",

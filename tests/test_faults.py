@@ -34,6 +34,8 @@ from pidoc_ros.cli.processes import STOP_GRACE_S
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import seconds, to_time
 
+pytestmark = pytest.mark.graph
+
 WAIT_S = 90.0
 # what each node must keep doing, as its status counts it
 PROGRESS = {"vdp_sim": ("vdp_sim: plant", "samples_published"),

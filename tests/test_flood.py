@@ -14,11 +14,14 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph import Listener, count, latest_status, reply, start_node, status_values, stop
 
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS
+
+pytestmark = pytest.mark.graph
 
 FLOOD = 10000
 FLOODER = Path(__file__).resolve().parent.parent / "scripts" / "flood.py"

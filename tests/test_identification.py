@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 from scipy.integrate import odeint
-from test_network import autograd_derivatives
+from textbook import autograd_derivatives
 
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import (

@@ -15,6 +15,8 @@ from pidoc_ros.core.plant import simulate
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, RESULT_READER_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import seconds, to_time
 
+pytestmark = pytest.mark.graph
+
 MU, DT, WINDOW = 1.5, 0.01, 400
 IDENTIFY = {"objective": "identify", "layers": 2, "neurons": 16, "dtype": "float64",
             "max_iter": 400, "window": WINDOW, "hop": WINDOW, "threads": 1}

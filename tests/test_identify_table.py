@@ -106,6 +106,7 @@ def test_output_error_lands_within_5_percent_of_the_oracle_where_the_page_says()
         assert all(abs(r - 1) < 0.05 for r in ratios[settled_from:]), (row.name, ratios)
 
 
+@pytest.mark.graph
 def test_bad_flags_are_one_line_and_exit_2(tmp_path):
     for flags, message in ((["--estimators", "kalman"], "--estimators: "),
                            (["--tables", "speed"], "--tables must be"),
@@ -117,6 +118,7 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path):
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
 
 
+@pytest.mark.graph
 def test_the_command_writes_its_table_and_results(tmp_path, capsys):
     assert identify.main(["--tables", "adaptive", "--estimators", "output_error", "--jobs", "1",
                           "--output-dir", str(tmp_path)]) == 0

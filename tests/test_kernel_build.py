@@ -26,6 +26,7 @@ def test_the_installed_kernel_is_the_build_of_these_sources_for_this_cpu():
     assert kernels.path(torch.float32) == kernels.path(torch.float64) == "c"
 
 
+@pytest.mark.graph
 def test_a_library_built_from_other_sources_is_refused_with_the_remedy(tmp_path):
     fused_available()
     for name in kernel_build.SOURCES:
@@ -40,6 +41,7 @@ def test_a_library_built_from_other_sources_is_refused_with_the_remedy(tmp_path)
     assert kernels.loaded_library(kernels.LIBRARY)              # the installed one still is
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("compiler", ["none", "the system's"])
 def test_a_wheel_carries_the_kernel_where_a_compiler_built_it_and_installs_without(
         tmp_path, compiler):
@@ -68,6 +70,7 @@ def test_a_wheel_carries_the_kernel_where_a_compiler_built_it_and_installs_witho
     assert ("no C compiler ($CC, cc or gcc)" in done.stdout + done.stderr) == (not built)
 
 
+@pytest.mark.graph
 def test_the_build_step_loads_as_setuptools_loads_it_before_the_package_is_importable(
         tmp_path):
     """pyproject's cmdclass: setuptools executes kernel_setup.py by its path, in a build

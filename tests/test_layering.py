@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from sources import PACKAGES, imports_of, module_name
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("pidoc_ros", "sim_node")
 SHARED = "pidoc_ros.lifecycle"
 ALLOWED = {                       # a module under the key may import project modules under these
     "pidoc_ros.core": ("pidoc_ros.core", SHARED),
@@ -38,28 +38,6 @@ ALLOWED.update({module: ("pidoc_ros.core", "pidoc_ros.online", *SIM_PURE, SHARED
 ALLOWED["pidoc_ros.cli"] += SIM_PURE
 PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper", *SIM_PURE)
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")
-
-
-def module_name(path: Path, root: Path) -> str:
-    parts = list(path.relative_to(root).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
-def imports_of(path: Path, module: str) -> set[str]:
-    """Every module `path` imports, at the top or inside a function, relative ones resolved."""
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
-                base = f"{anchor}.{base}" if base else anchor
-            found.add(base)
-            found.update(f"{base}.{alias.name}" for alias in node.names)
-    return found
 
 
 def project_graph(root: Path) -> tuple[dict[str, set[str]], dict[str, Path]]:
@@ -133,6 +111,7 @@ def test_the_checks_catch_a_core_module_that_imports_rclpy_and_a_cycle(tmp_path)
     assert cycles(tmp_path) == [["pidoc_ros.core.a", "pidoc_ros.core.b", "pidoc_ros.core.a"]]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("layer_name", PURE)
 def test_the_pure_layers_import_without_rclpy(layer_name):
     graph, _ = project_graph(ROOT)
@@ -167,3 +146,12 @@ def test_every_node_is_thin():
     nodes = node_classes(ROOT)
     assert len(nodes) >= 5, nodes
     assert {name: lines for name, lines in nodes.items() if lines > NODE_LINES_LIMIT} == {}
+
+
+def test_no_test_module_imports_another():
+    """Shared helpers live in conftest or a helper module (rosgraph, sources, textbook)."""
+    tests = ROOT / "tests"
+    importing = {path.name: sorted(name for name in imports_of(path, path.stem)
+                                   if name.split(".")[0].startswith("test_"))
+                 for path in tests.glob("test_*.py")}
+    assert {name: found for name, found in importing.items() if found} == {}

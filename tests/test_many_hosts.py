@@ -11,6 +11,8 @@ import pytest
 
 from pidoc_ros.lifecycle import ExitCode
 
+pytestmark = pytest.mark.graph
+
 SAMPLES = 3000                      # 10 s at the demo's real_time_factor 3, the cut within
 SMALL = ["--windows", "2", "--window", str(SAMPLES // 2), "--hop", str(SAMPLES // 2),
          "--layers", "2", "--neurons", "16", "--max-iter", "200"]

@@ -15,6 +15,8 @@ from pidoc_ros.ros.graph import (
     status_name,
 )
 
+pytestmark = pytest.mark.graph
+
 WINDOW, WINDOWS = 300, 2
 SAMPLES = WINDOW * WINDOWS
 PLANTS = {"": 1.0, "/a": 1.0, "/b": 2.0}           # namespace -> mu

@@ -5,18 +5,14 @@ import subprocess
 import sys
 
 import pytest
-from rosgraph import NODES
+from rosgraph import NODES, one_line_refusal, run
 
 from pidoc_ros.ros.runner import outside_ros_arguments
 
 COMMANDS = {"vdp_sim": "pidoc-sim", "pidoc": "pidoc-node", "pidoc_monitor": "pidoc-monitor"}
 
 
-def run(node: str, *args, env=None, timeout=60):
-    return subprocess.run([sys.executable, "-m", NODES[node], *args], capture_output=True,
-                          text=True, timeout=timeout, env=env)
-
-
+@pytest.mark.graph
 @pytest.mark.parametrize("node", sorted(NODES))
 @pytest.mark.parametrize("flag", ["--help", "-h"])
 def test_help_prints_the_parameters_without_joining_a_graph(node, flag):
@@ -27,6 +23,7 @@ def test_help_prints_the_parameters_without_joining_a_graph(node, flag):
     assert "parameters:" in done.stdout and done.stderr == ""
 
 
+@pytest.mark.graph
 def test_help_lists_every_parameter_with_default_rule_and_meaning():
     text = run("pidoc", "--help").stdout
     rows = {line.split()[0]: line for line in text.splitlines()[5:]}
@@ -36,13 +33,6 @@ def test_help_lists_every_parameter_with_default_rule_and_meaning():
     assert set(rows) >= {"amplitude", "lam", "layers", "neurons", "window", "hop", "max_iter",
                          "reduction", "data_scale", "dtype", "x0", "seed", "warm_start",
                          "threads"}
-
-
-def one_line_refusal(done) -> str:
-    assert done.returncode == 2, done.stdout + done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
-    return lines[0]
 
 
 @pytest.fixture
@@ -68,6 +58,7 @@ def nested_yaml(tmp_path):
     return path
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("args, expected", [
     (["-p", "mu:=-1.0"], "vdp_sim: refused parameters:"),
     (["-p", "dt:=0.0"], "dt: must be a finite number > 0 (got 0.0)"),
@@ -91,6 +82,7 @@ def test_a_start_up_failure_is_one_line_and_exit_code_2(args, expected, bad_yaml
     assert line.startswith("vdp_sim: ")
 
 
+@pytest.mark.graph
 def test_an_unusable_output_directory_is_one_line_and_exit_code_2(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
@@ -99,16 +91,19 @@ def test_an_unusable_output_directory_is_one_line_and_exit_code_2(tmp_path):
     assert line.startswith("pidoc_monitor: output_dir") and "cannot be written" in line
 
 
+@pytest.mark.graph
 def test_a_bad_pidoc_value_is_refused_with_the_core_rule():
     line = one_line_refusal(run("pidoc", "--ros-args", "-p", "reduction:=max"))
     assert "reduction: must be one of sum, mean (got 'max')" in line
 
 
+@pytest.mark.graph
 def test_a_word_yaml_reads_as_a_boolean_is_refused_with_how_to_quote_it():
     line = one_line_refusal(run("vdp_controller", "--ros-args", "-p", "law:=off"))
     assert "expecting type 'STRING'" in line and "-p NAME:=\"'off'\"" in line
 
 
+@pytest.mark.graph
 def test_the_quoted_word_is_taken():
     """`-p law:="'off'"` starts the controller with law off (its --help-free start-up log)."""
     process = subprocess.Popen([sys.executable, "-m", NODES["vdp_controller"], "--ros-args",
@@ -130,6 +125,7 @@ def test_what_lies_outside_every_ros_args_section_is_found(args, outside):
     assert outside_ros_arguments(args) == outside
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("node, args", [
     ("pidoc", ["-p", "window:=500"]), ("vdp_sim", ["extra"]),
     ("pidoc_monitor", ["--ros-args", "-p", "seed:=1", "--", "extra"]),

@@ -17,6 +17,8 @@ from pidoc_ros.ros.runner import StartupError
 from sim_node.node import VdpSim
 from sim_node.stepping import MeasurementNoise
 
+pytestmark = pytest.mark.graph
+
 WITHOUT_CUDA = pytest.mark.skipif(torch.cuda.is_available(),
                                   reason="CUDA is available here: cuda is accepted")
 

@@ -55,6 +55,7 @@ def test_an_unwritable_path_gets_the_reason(tmp, path, kind, reason):
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("module, flag, path, reason", [
     ("pidoc_ros.cli.train", "--json", "{tmp}/missing/r.json", "directory {tmp}/missing does"),
     ("pidoc_ros.cli.train", "--json", "{tmp}/file.txt/r.json", "cannot write in {tmp}/file"),
@@ -116,6 +117,7 @@ def leave_results(directory: Path, kind: str) -> None:
     (directory / name).write_text(json.dumps({"run": kind}) if name == "summary.json" else "{}")
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("kind", list(WRITERS))
 @pytest.mark.parametrize("path, reason", [
     ("{tmp}/file.txt/out", "cannot create it: Not a directory"),
@@ -130,6 +132,7 @@ def test_every_command_refuses_an_impossible_output_directory(tmp, kind, path, r
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("kind", list(WRITERS))
 def test_every_command_refuses_a_directory_that_holds_another_kind_of_run(tmp, kind):
     command, flag, _ = WRITERS[kind]
@@ -159,6 +162,7 @@ def test_a_summary_that_does_not_say_its_run_is_an_unknown_run(tmp):
     assert run_kind(tmp / "file.txt") is None            # through a file: no run there
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("command", [["pidoc_ros.cli.demo"], ["pidoc_ros.cli.demo", "--adaptive"],
                                      ["pidoc_ros.cli.hosts"], ["pidoc_ros.cli.compare"]])
 def test_a_domain_fast_dds_cannot_open_is_refused(tmp, command):
@@ -171,6 +175,7 @@ def test_a_domain_fast_dds_cannot_open_is_refused(tmp, command):
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 
+@pytest.mark.graph
 def test_an_exported_domain_fast_dds_cannot_open_is_refused(tmp):
     env = {**os.environ, "ROS_DOMAIN_ID": "300"}
     assert refusal(["pidoc_ros.cli.demo"], tmp, env) == (
@@ -179,6 +184,7 @@ def test_an_exported_domain_fast_dds_cannot_open_is_refused(tmp):
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 
+@pytest.mark.graph
 @pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
 @pytest.mark.parametrize("command", [["pidoc_ros.cli.demo"],
                                      ["pidoc_ros.cli.demo", "--closed-loop"],
@@ -199,6 +205,7 @@ def test_each_kind_of_demo_run_has_its_own_default_directory(flags, kind):
     assert output_directory(args.output_dir, kind) == Path("out") / kind
 
 
+@pytest.mark.graph
 def test_the_refusal_names_the_other_run_with_its_article(tmp):
     leave_results(tmp / "a_dir", "identify")
     assert "holds the results of an identify run (results.json says so)" in refusal(

@@ -73,6 +73,7 @@ def test_the_mismatch_rows_keep_mu_model_at_1(row):
     assert (spec.drift[1] if spec.drift else spec.sim["mu"]) == compare.PLANT_MU
 
 
+@pytest.mark.graph
 def test_the_in_process_loop_is_the_graphs(tmp_path):
     """One row on the real graph: its samples and forces equal the loop here, bit for bit."""
     import os

@@ -13,6 +13,8 @@ from rclpy.parameter import Parameter, get_parameter_value
 from rosbags.rosbag2 import Reader
 from rosgraph import Listener, reply, start_node, stop_cleanly
 
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parent.parent
 NUMBER = re.compile(r"-?(\d+(\.\d+)?(e[-+]?\d+)?|nan|inf)")
 EMPTY_CELL = re.compile(r"(?<=\| )-(?= \|)")

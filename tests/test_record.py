@@ -22,6 +22,8 @@ from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, FORCE_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import nanoseconds, to_time, trajectory_msg
 
+pytestmark = pytest.mark.graph
+
 DT, DURATION = 0.01, 15.0
 SAMPLES = int(round(DURATION / DT)) + 1
 FORCES = (0.5, -0.25, 0.125)

@@ -25,6 +25,7 @@ def swept(tmp_path_factory):
     return out
 
 
+@pytest.mark.graph
 def test_every_experiment_gets_tables_figures_and_the_report(swept):
     report = (swept / "REPORT.md").read_text()
     for name in EXPERIMENTS:
@@ -69,6 +70,7 @@ def table_row_labels(report: str) -> list[str]:
             if line.startswith("| ") and not line.startswith("| row |")]
 
 
+@pytest.mark.graph
 def test_verdicts_and_rows_from_runs_stopped_by_max_iter_are_marked(tmp_path):
     report, reasons = report_of_tiny_lambda_runs(tmp_path, max_iter=2)
     assert set(reasons) == {"STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"}
@@ -79,6 +81,7 @@ def test_verdicts_and_rows_from_runs_stopped_by_max_iter_are_marked(tmp_path):
     assert report.count(CUT_SHORT_NOTE) == 2            # under the header and over the tables
 
 
+@pytest.mark.graph
 def test_verdicts_and_rows_from_converged_runs_are_not_marked(tmp_path):
     report, reasons = report_of_tiny_lambda_runs(tmp_path, max_iter=200_000)
     assert all(reason.startswith("CONVERGENCE") for reason in reasons)
@@ -88,6 +91,7 @@ def test_verdicts_and_rows_from_converged_runs_are_not_marked(tmp_path):
     assert CUT_SHORT not in report
 
 
+@pytest.mark.graph
 def test_resuming_skips_finished_runs(swept, capsys):
     runs = sorted((swept / "runs").glob("*.json"))
     stamps = [p.stat().st_mtime_ns for p in runs]
@@ -106,6 +110,7 @@ def test_benchmark_rows_are_one_run():
     assert sum(run_key(cfg) == benchmark for *_, cfg in cells) == 5
 
 
+@pytest.mark.graph
 def test_lam_inf_keeps_only_mse_d_and_lam_zero_drops_it(swept):
     configs = experiment_configs("lambda", PidocConfig(max_iter=3, threads=1))
     infinite = load_result(swept / "runs", configs["inf"])
@@ -116,6 +121,7 @@ def test_lam_inf_keeps_only_mse_d_and_lam_zero_drops_it(swept):
     assert zero["final_loss"] == pytest.approx(terms["nn"] + terms["ic"], rel=1e-6)
 
 
+@pytest.mark.graph
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     good = PidocConfig(layers=1, neurons=4, max_iter=2, threads=1)
     diverging = good.replace(amplitude=1e39)          # x_D overflows float32: the loss is inf
@@ -132,6 +138,7 @@ def two_tiny_runs() -> dict:
     return {run_key(cfg): cfg for cfg in (first, first.replace(seed=1))}
 
 
+@pytest.mark.graph
 def test_progress_lines_count_the_runs_found_done_and_give_an_eta(tmp_path):
     runs = two_tiny_runs()
     first_key = next(iter(runs))
@@ -146,6 +153,7 @@ def test_progress_lines_count_the_runs_found_done_and_give_an_eta(tmp_path):
         r"STOP: TOTAL NO\. OF ITERATIONS REACHED LIMIT; ETA 0 s", lines[1])
 
 
+@pytest.mark.graph
 def test_the_progress_bar_counts_every_run_and_keeps_the_run_lines(tmp_path):
     stream = io.StringIO()
     assert sweep(two_tiny_runs(), tmp_path, 2, stream, bar=True) == {}

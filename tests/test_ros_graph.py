@@ -23,6 +23,8 @@ from pidoc_ros.ros.graph import (
 )
 from pidoc_ros.ros.messages import seconds
 
+pytestmark = pytest.mark.graph
+
 DT, DURATION, WINDOW, AMPLITUDE = 0.01, 12.0, 400, 3.0
 SAMPLES = int(round(DURATION / DT)) + 1
 METRIC_KEYS = {"abs_mean_rel_error", "paper_error_as_published", "rmse_x", "rmse_xdot",

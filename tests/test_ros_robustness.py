@@ -44,6 +44,7 @@ def last_pidoc_status(listener, predicate, timeout, what):
     return [s for s in statuses(messages, "pidoc: training") if predicate(s)][-1]
 
 
+@pytest.mark.graph
 def test_bad_samples_are_dropped_and_counted_and_a_restart_begins_a_new_buffer(listener):
     pidoc = start_node("pidoc", layers=1, neurons=4, window=40, hop=40, max_iter=5)
     good = [sample(0.1 * k, (math.sin(0.1 * k),)) for k in range(30)]
@@ -67,6 +68,7 @@ def test_bad_samples_are_dropped_and_counted_and_a_restart_begins_a_new_buffer(l
     assert code == 0 and "Traceback" not in output
 
 
+@pytest.mark.graph
 def test_a_diverging_run_publishes_nothing_reports_error_and_the_node_goes_on(listener):
     # finite, and within a bound raised for the test, but not in float32
     pidoc = start_node("pidoc", layers=1, neurons=4, window=20, hop=20, max_iter=5,
@@ -88,6 +90,7 @@ def test_a_diverging_run_publishes_nothing_reports_error_and_the_node_goes_on(li
     assert code == 0 and "Traceback" not in output
 
 
+@pytest.mark.graph
 def test_a_training_run_can_be_cancelled(listener):
     # float64: in float32 L-BFGS-B may stop within a tenth of a second on a step that leaves
     # the rounded loss unchanged (67 iterations on this window on the C kernel), before a
@@ -112,6 +115,7 @@ def test_a_training_run_can_be_cancelled(listener):
     assert code == 0 and "Traceback" not in output
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig):
     listener.subscribe(JointState, "/vdp/charge", SAMPLE_QOS)
@@ -131,6 +135,7 @@ def test_every_node_exits_cleanly_on_a_signal_even_while_training(listener, sig)
             stop(process)
 
 
+@pytest.mark.graph
 def test_nodes_read_a_params_file(listener):
     import subprocess
     import sys
@@ -156,6 +161,7 @@ def test_nodes_read_a_params_file(listener):
     assert code == 0 and "Traceback" not in output
 
 
+@pytest.mark.graph
 def test_force_is_held_then_released_and_bad_forces_are_counted(listener):
     from std_msgs.msg import Float64
 

@@ -189,6 +189,7 @@ def one_line_refusal(done, elapsed: float) -> str:
     return lines[0]
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("command, node", [
     ([str(BIN / "pidoc-sim")], "vdp_sim"),
     ([sys.executable, "-m", "pidoc_ros.ros.pidoc_node"], "pidoc")],
@@ -201,6 +202,7 @@ def test_enforce_without_a_keystore_refuses_a_node_in_one_line(command, node):
     assert NO_SUPPORT in line
 
 
+@pytest.mark.graph
 def test_enforce_with_a_keystore_that_lacks_the_enclave(tmp_path):
     enclave(tmp_path, "other")
     done, elapsed = run([str(BIN / "pidoc-sim"), "--ros-args", "--enclave", "/vdp"],
@@ -209,6 +211,7 @@ def test_enforce_with_a_keystore_that_lacks_the_enclave(tmp_path):
            "directory)" in one_line_refusal(done, elapsed)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("strategy", ["Enforce", "Permissive"])
 def test_a_whole_enclave_is_refused_for_want_of_security_in_fast_dds(tmp_path, strategy):
     enclave(tmp_path, "vdp")
@@ -219,6 +222,7 @@ def test_a_whole_enclave_is_refused_for_want_of_security_in_fast_dds(tmp_path, s
     assert f"asks: {NO_SUPPORT} (built without it" in one_line_refusal(done, elapsed)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("keystore", [None, "keystore"], ids=["no-keystore", "no-enclave"])
 def test_permissive_warns_in_one_line_and_the_node_runs(tmp_path, keystore):
     """Without ROS_SECURITY_STRATEGY (Permissive); a keystore without the enclave would also
@@ -248,6 +252,7 @@ def test_permissive_warns_in_one_line_and_the_node_runs(tmp_path, keystore):
     assert not any("error" in line.lower() for line in lines), lines
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("command", [
     ["pidoc-demo"], ["pidoc-demo", "--closed-loop"], ["pidoc-demo", "--adaptive"],
     ["pidoc-hosts"], ["pidoc-compare"], ["pidoc-echo", "/vdp/charge"], ["pidoc-record"]],

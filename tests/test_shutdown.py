@@ -19,6 +19,8 @@ from sensor_msgs.msg import JointState
 
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, SAMPLE_QOS
 
+pytestmark = pytest.mark.graph
+
 # A node whose close() decides exit code 1 and whose teardown never returns.
 STUCK_NODE = """
 import sys, threading

@@ -41,6 +41,7 @@ def test_the_stepper_refuses_a_mu_it_cannot_step():
     assert stepper.mu == 1.0
 
 
+@pytest.mark.graph
 def test_the_node_refuses_an_unsteppable_mu_at_start_up():
     done = subprocess.run([sys.executable, "-m", NODES["vdp_sim"], "--ros-args", "-p",
                            "mu:=1e300"], capture_output=True, text=True, timeout=30)
@@ -49,6 +50,7 @@ def test_the_node_refuses_an_unsteppable_mu_at_start_up():
                                    "magnitude, what LSODA can step (got 1e+300)")
 
 
+@pytest.mark.graph
 def test_the_node_refuses_an_unsteppable_mu_at_run_time_and_steps_on():
     with listening() as listener:
         sim = start_node("vdp_sim", real_time_factor=0.0)
@@ -67,6 +69,7 @@ def test_the_node_refuses_an_unsteppable_mu_at_run_time_and_steps_on():
     assert code == 0 and "LSODA failed" not in output and "Traceback" not in output
 
 
+@pytest.mark.graph
 def test_a_step_the_integrator_fails_on_is_taken_again_without_its_inputs(sim_in_process):
     """Within the bounds LSODA has not failed; should it fail on a step all the same, that
     step is taken again from the state before it with neither force nor command, counted,

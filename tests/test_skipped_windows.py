@@ -1,6 +1,7 @@
 """Windows that fill faster than pidoc trains them: skipped, said so, and numbered as filled."""
 import math
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosgraph import Listener, start_node, statuses, stop
 from sensor_msgs.msg import JointState
@@ -8,6 +9,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, RESULT_READER_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import to_time
+
+pytestmark = pytest.mark.graph
 
 WINDOW, HOP, SAMPLES, DT = 2000, 10, 2200, 0.01
 FILLED = (SAMPLES - WINDOW) // HOP + 1         # 21 windows, all within a tenth of a second

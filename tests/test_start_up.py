@@ -60,6 +60,7 @@ def held_in_import(command: list[str], module: str, tmp_path: Path) -> subproces
     return process
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("command, program, module", [
     ([str(BIN / "pidoc-node")], "pidoc-node", "torch._C"),
     ([sys.executable, "-m", "pidoc_ros.ros.pidoc_node"], "python -m pidoc_ros.ros.pidoc_node",

@@ -59,6 +59,7 @@ def run_cli(*args):
                           capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.graph
 def test_bad_values_get_one_clear_line():
     for args, expected in [(["--layers", "0"], "layers must be an integer >= 1 (got 0)"),
                            (["--reduction", "max"], "invalid choice: 'max'"),
@@ -70,6 +71,7 @@ def test_bad_values_get_one_clear_line():
         assert len(lines) == 1 and expected in lines[0] and "Traceback" not in done.stderr
 
 
+@pytest.mark.graph
 def test_progress_lines_go_to_stderr():
     done = run_cli("--layers", "1", "--neurons", "6", "--max-iter", "5")
     assert done.returncode == 0

@@ -78,6 +78,7 @@ def assert_truth_is_the_batch_solution(charge, truth, status) -> None:
     assert u.tolist() == columns(charge)[3].tolist() == [0.0] * SAMPLES
 
 
+@pytest.mark.graph
 def test_truth_comes_with_every_sample_and_both_channels_carry_their_noise():
     charge, truth, status = run_sim(noise=NOISE, noise_current=NOISE)
     assert_truth_is_the_batch_solution(charge, truth, status)
@@ -92,6 +93,7 @@ def test_truth_comes_with_every_sample_and_both_channels_carry_their_noise():
     assert measured_x_dot.tolist() == (x_dot * (1.0 + NOISE * z[1::2])).tolist()
 
 
+@pytest.mark.graph
 def test_with_noise_alone_the_samples_are_the_batch_runs_noisy_data_and_the_current_is_true():
     """noise_current = 0 draws nothing: the charge's noise is add_noise's on the
     whole trajectory with the same seed, as before noise_current existed."""
@@ -104,6 +106,7 @@ def test_with_noise_alone_the_samples_are_the_batch_runs_noisy_data_and_the_curr
     assert measured_x_dot.tolist() == x_dot.tolist()
 
 
+@pytest.mark.graph
 def test_noise_current_set_at_run_time_applies_from_the_next_sample():
     """In lock-step the simulator steps only on this test's command: sample 0 before the
     change, sample 1 after it. With noise = 0 the current's is the generator's first draw."""
@@ -214,6 +217,7 @@ def report(listener, number: int) -> dict[str, str]:
     return next(s for s in statuses(messages, PLANT_REPORT) if s["report"] == str(number))
 
 
+@pytest.mark.graph
 def test_the_monitor_reports_the_plant_on_its_truth_beside_the_measured_samples():
     listener = Listener("test_truth_monitor")
     listener.subscribe(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
@@ -252,6 +256,7 @@ def test_the_monitor_reports_the_plant_on_its_truth_beside_the_measured_samples(
 
 
 
+@pytest.mark.graph
 def test_what_a_full_reader_refuses_holds_the_step_back_and_goes_out_in_order(sim_in_process):
     """Each step's truth goes first, then its sample; a refused one is tried again, and the
     next step waits until both are out: none is lost, none sent twice."""
