@@ -4,14 +4,15 @@ The folders are the layers; each imports only the ones below it (tests/test_laye
 
     cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-compare,
              pidoc-identify, pidoc-hosts, pidoc-echo, pidoc-record
+    nodes    a folder per node, node.py its rclpy node (so far the simulator, nodes/sim)
     ros      the graph contract and the nodes pidoc, pidoc_monitor, vdp_controller (rclpy)
     online   windows of a sample stream, training beside an executor      (no rclpy)
     paper    the paper's experiments, sweep and report                    (no rclpy)
     plots    the figures: one run's, an experiment's, the closed loop's   (no rclpy)
     core     settings, plant model, network and kernel, loss, training, metrics (no rclpy)
 
-`sim_node` (the simulator node) builds on `core` and `ros`; only `cli` imports its pure
-stepping (the lock-step loop in one process), never its node.
+A node's folder builds on `core`, `online` and `ros`; `cli` imports only its pure parts
+(the simulator's lock-step loop in one process), never its node.
 """
 
 import os

@@ -4,7 +4,7 @@ Ctrl-C while torch or rclpy loads is one line and exit code 130."""
 from pidoc_ros.lifecycle import launcher
 
 MODULES = {
-    "pidoc_sim": "sim_node.node", "pidoc_node": "pidoc_ros.ros.pidoc_node",
+    "pidoc_sim": "pidoc_ros.nodes.sim.node", "pidoc_node": "pidoc_ros.ros.pidoc_node",
     "pidoc_monitor": "pidoc_ros.ros.monitor_node",
     "pidoc_controller": "pidoc_ros.ros.controller_node",
     "pidoc_compare": "pidoc_ros.cli.compare", "pidoc_demo": "pidoc_ros.cli.demo",

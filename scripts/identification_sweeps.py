@@ -6,7 +6,7 @@ They run on calibration cases that none of the reported tables use (`pidoc-ident
 plant mu 1.5 following 2 sin t, on noise seeds from 10): plant mu 1.0 and 2.0 under feedback
 linearisation with a model of 1.3 following 1.5 sin t, noise seeds 100-104, and the free
 circuit at mu 1.0 and 2.0 from (1, 0), seeds 100-102, all with Gaussian noise of 5% of 1.5
-added to each channel; 3000 samples each, in lock-step (`sim_node.lockstep`).
+added to each channel; 3000 samples each, in lock-step (`pidoc_ros.nodes.sim.lockstep`).
 
     python scripts/identification_sweeps.py              # the filter and the support (seconds)
     python scripts/identification_sweeps.py --weights    # the residual weight (minutes)
@@ -26,7 +26,7 @@ from pidoc_ros.core.identification import CHANNELS, least_squares_mu
 from pidoc_ros.core.inverse import IdentifyFit
 from pidoc_ros.core.text import markdown_table
 from pidoc_ros.core.training import train
-from sim_node.lockstep import lockstep
+from pidoc_ros.nodes.sim.lockstep import lockstep
 
 NOISE = 0.05 * 1.5
 FILTERS = (21, 31, 51, 101, 151)

@@ -1,7 +1,8 @@
 """Whether the identifying network's L-BFGS-B stops because it converged, on the data of
 pidoc-compare's identification rows: one window of 3000 samples of the plant mu = 1.5 under
-feedback linearisation (mu_model 1) following 2 sin t, in lock-step (`sim_node.lockstep`),
-fitted by the network of those rows (3 layers of 30, `compare.IDENTIFY`).
+feedback linearisation (mu_model 1) following 2 sin t, in lock-step
+(`pidoc_ros.nodes.sim.lockstep`), fitted by the network of those rows (3 layers of 30,
+`compare.IDENTIFY`).
 
     OMP_NUM_THREADS=1 python scripts/network_convergence.py            # 5 seeds x 5 cases
     python scripts/network_convergence.py --seeds 0 1 --cases both_0   # a few
@@ -21,7 +22,7 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.inverse import IdentifyFit
 from pidoc_ros.core.text import markdown_row, markdown_table
 from pidoc_ros.core.training import train
-from sim_node.lockstep import lockstep
+from pidoc_ros.nodes.sim.lockstep import lockstep
 
 MU = 1.5
 SAMPLES = 3000

@@ -181,12 +181,12 @@ def sim_in_process(monkeypatch):
     import rclpy
     from rclpy.context import Context
 
-    import sim_node.node
+    import pidoc_ros.nodes.sim.node
     from pidoc_ros.online.wire import NANO, decode_joint_state
 
     context = Context()
     rclpy.init(context=context)
-    sim = sim_node.node.VdpSim(context=context)
+    sim = pidoc_ros.nodes.sim.node.VdpSim(context=context)
     dt = sim.get_parameter("dt").value
     sent, refuse = [], []
 
@@ -197,7 +197,7 @@ def sim_in_process(monkeypatch):
         stamp = decode_joint_state(msg).stamp_nanoseconds / NANO
         sent.append((publisher.topic_name, round(stamp / dt)))
         return True
-    monkeypatch.setattr(sim_node.node, "try_publish", try_publish)
+    monkeypatch.setattr(pidoc_ros.nodes.sim.node, "try_publish", try_publish)
     try:
         yield sim, sent, refuse
     finally:

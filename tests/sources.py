@@ -3,7 +3,7 @@ for the layering test and for the package manifest's dependencies."""
 import ast
 from pathlib import Path
 
-PACKAGES = ("pidoc_ros", "sim_node")
+PACKAGES = ("pidoc_ros",)
 
 
 def module_name(path: Path, root: Path) -> str:

@@ -14,7 +14,7 @@ from pidoc_ros.cli import compare
 from pidoc_ros.cli.identify import adaptive_loop
 from pidoc_ros.core.files import from_json
 from pidoc_ros.core.metrics import plant_tracking
-from sim_node.lockstep import drift_from
+from pidoc_ros.nodes.sim.lockstep import drift_from
 
 pytestmark = pytest.mark.graph
 

@@ -13,7 +13,7 @@ from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings, parse_es
 from pidoc_ros.core.output_error import START_FIT_SAMPLES, _starting_state, output_error_mu, replay
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.core.weak_form import bump, dominant_period, held_force_integrals, weak_form_mu
-from sim_node.lockstep import lockstep
+from pidoc_ros.nodes.sim.lockstep import lockstep
 
 MU = 1.5
 

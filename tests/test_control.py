@@ -14,7 +14,7 @@ from pidoc_ros.core.control import (
     desired_reference,
 )
 from pidoc_ros.core.plant import vdp_rhs
-from sim_node.vdp import VdpStepper
+from pidoc_ros.nodes.sim.vdp import VdpStepper
 
 REF = Reference(r=1.5, r_dot=-0.5, r_ddot=0.25)
 GAINS = Gains(kp=4.0, kd=3.0, mu_model=2.0)

@@ -19,6 +19,9 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.control import Gains
 from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings
 from pidoc_ros.core.plant import simulate
+from pidoc_ros.nodes.sim.status import Stop
+from pidoc_ros.nodes.sim.status import status_values as sim_status_values
+from pidoc_ros.nodes.sim.stepping import Stepping
 from pidoc_ros.online import training_status
 from pidoc_ros.online.answers import Answers
 from pidoc_ros.online.controller_status import Latencies, status_values
@@ -39,9 +42,6 @@ from pidoc_ros.online.worker import Ending, Job, TrainingWorker
 from pidoc_ros.ros.flow import PublishFailures
 from pidoc_ros.ros.report_writer import ReportWriter
 from pidoc_ros.ros.tables import SIM_PARAMETERS
-from sim_node.status import Stop
-from sim_node.status import status_values as sim_status_values
-from sim_node.stepping import Stepping
 
 GRAPH_MD = Path(__file__).resolve().parent.parent / "docs" / "graph.md"
 PLACEHOLDER = re.compile(r"<(reason|topic)>")

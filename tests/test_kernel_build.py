@@ -16,7 +16,7 @@ from pidoc_ros.core import kernel_build, kernels
 
 ROOT = Path(__file__).resolve().parent.parent
 PROJECT = ["pyproject.toml", "setup.py", "setup.cfg", "README.md", "package.xml", "resource",
-           "config", "pidoc_ros", "sim_node"]
+           "config", "pidoc_ros"]
 
 
 def test_the_installed_kernel_is_the_build_of_these_sources_for_this_cpu():

@@ -1,12 +1,13 @@
 """The architecture as a test: each layer imports only the layers below it, the pure layers
 never touch ROS, and no module imports itself back through others.
 
-    cli  >  ros  >  online, paper  >  plots  >  core           sim_node  >  ros, online, core
+    cli  >  ros  >  online, paper  >  plots  >  core           nodes/X  >  ros, online, core
 
 (plots: the figures, which the paper's report and the commands and nodes all draw), and
 every layer may use `pidoc_ros.lifecycle` (exit codes, stop signals), which uses none. In
-`sim_node` only the node touches ROS: its stepping, inputs, pacing, outbox and status are
-pure, on core and online alone, and the commands (cli) may run them in process.
+a node's folder (`pidoc_ros/nodes/X`) only `node.py` touches ROS: the folder's other modules
+are pure, on core, online and each other alone, and the commands (cli) may run them in
+process.
 """
 import ast
 import subprocess
@@ -28,15 +29,31 @@ ALLOWED = {                       # a module under the key may import project mo
     "pidoc_ros.cli": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper",
                       "pidoc_ros.ros", "pidoc_ros.cli", SHARED),
     "pidoc_ros": (SHARED,),          # the package's start-up guard, the console scripts
-    "sim_node": ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", "sim_node", SHARED),
 }
-SIM_PURE = ("sim_node.vdp", "sim_node.pacing", "sim_node.inputs", "sim_node.outbox",
-            "sim_node.stepping", "sim_node.status", "sim_node.lockstep")
-ALLOWED.update({module: ("pidoc_ros.core", "pidoc_ros.online", *SIM_PURE, SHARED)
-                for module in SIM_PURE})
-# the commands may also run the simulator's pure stepping in their own process (pidoc-identify)
-ALLOWED["pidoc_ros.cli"] += SIM_PURE
-PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper", *SIM_PURE)
+PURE = ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", "pidoc_ros.paper")
+WINGS = sorted(path.parent.name for path in (ROOT / "pidoc_ros/nodes").glob("*/node.py"))
+
+
+def wing_rules(wing: str) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]]:
+    """A node's folder: its node (and __init__) may use core, online, ros and the folder;
+    each other module is pure, on core, online and the folder's pure modules; (rules, the
+    pure modules)."""
+    folder = f"pidoc_ros.nodes.{wing}"
+    pure = tuple(sorted(f"{folder}.{path.stem}" for path in
+                        (ROOT / "pidoc_ros/nodes" / wing).glob("*.py")
+                        if path.stem not in ("node", "__init__")))
+    rules = {folder: ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", folder, SHARED)}
+    rules.update({module: ("pidoc_ros.core", "pidoc_ros.online", *pure, SHARED)
+                  for module in pure})
+    return rules, pure
+
+
+for _wing in WINGS:
+    _rules, _pure = wing_rules(_wing)
+    ALLOWED.update(_rules)
+    # the commands may run a node's pure parts in their own process (pidoc-identify)
+    ALLOWED["pidoc_ros.cli"] += _pure
+    PURE += _pure
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "builtin_interfaces", "rosidl_runtime_py")
 
 
@@ -97,17 +114,22 @@ def test_there_are_no_import_cycles():
 
 
 def test_the_checks_catch_a_core_module_that_imports_rclpy_and_a_cycle(tmp_path):
-    for package in ("pidoc_ros/core", "sim_node"):
+    for package in ("pidoc_ros/core", "pidoc_ros/nodes/sim"):
         (tmp_path / package).mkdir(parents=True)
         (tmp_path / package / "__init__.py").write_text("")
     (tmp_path / "pidoc_ros" / "__init__.py").write_text("")
+    (tmp_path / "pidoc_ros/nodes/__init__.py").write_text("")
     (tmp_path / "pidoc_ros/core/a.py").write_text("import rclpy\nfrom . import b\n")
     (tmp_path / "pidoc_ros/core/b.py").write_text("from pidoc_ros.core import a\n")
-    (tmp_path / "pidoc_ros/core/c.py").write_text("from sim_node import node\n")
-    (tmp_path / "sim_node/node.py").write_text("")
+    (tmp_path / "pidoc_ros/core/c.py").write_text("from pidoc_ros.nodes.sim import node\n")
+    (tmp_path / "pidoc_ros/nodes/sim/node.py").write_text("")
+    (tmp_path / "pidoc_ros/nodes/sim/stepping.py").write_text("from . import node\n")
     assert violations(tmp_path) == ["pidoc_ros.core.a imports the ROS package rclpy",
-                                    "pidoc_ros.core.c imports sim_node",
-                                    "pidoc_ros.core.c imports sim_node.node"]
+                                    "pidoc_ros.core.c imports pidoc_ros.nodes.sim",
+                                    "pidoc_ros.core.c imports pidoc_ros.nodes.sim.node",
+                                    "pidoc_ros.nodes.sim.stepping imports pidoc_ros.nodes.sim",
+                                    "pidoc_ros.nodes.sim.stepping imports "
+                                    "pidoc_ros.nodes.sim.node"]
     assert cycles(tmp_path) == [["pidoc_ros.core.a", "pidoc_ros.core.b", "pidoc_ros.core.a"]]
 
 

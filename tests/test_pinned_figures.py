@@ -7,7 +7,7 @@ import pytest
 
 from pidoc_ros.cli import compare
 from pidoc_ros.core.metrics import plant_tracking
-from sim_node.lockstep import drift_from, lockstep
+from pidoc_ros.nodes.sim.lockstep import drift_from, lockstep
 
 AMPLITUDE = 2.0
 

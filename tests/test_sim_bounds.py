@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph import NODES, listening, reply, start_node, stop
 
-from sim_node.vdp import STEPPABLE, VdpStepper, stepping_problem
+from pidoc_ros.nodes.sim.vdp import STEPPABLE, VdpStepper, stepping_problem
 
 MU, DT, STATE = STEPPABLE["mu"], STEPPABLE["dt"], STEPPABLE["x0"]
 STEPS = 20

@@ -1,4 +1,4 @@
-"""vdp_sim's stepping without ROS (`sim_node.stepping`, `inputs`, `pacing`, `outbox`,
+"""vdp_sim's stepping without ROS (`pidoc_ros.nodes.sim.stepping`, `inputs`, `pacing`, `outbox`,
 `status`, `lockstep`): the pacing against its closed form, the lock-step's rules, the holds,
 the held-back queue, the status levels, the samples against the batch run's draws and the
 noise against its closed form. A fake wall clock stands in for time.monotonic."""
@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from pidoc_ros.core.plant import add_noise
+from pidoc_ros.nodes.sim.inputs import Inputs
+from pidoc_ros.nodes.sim.lockstep import lockstep
+from pidoc_ros.nodes.sim.outbox import Outbox
+from pidoc_ros.nodes.sim.pacing import Pacing
+from pidoc_ros.nodes.sim.status import Stop, status_level, status_values
+from pidoc_ros.nodes.sim.stepping import Episode, MeasurementNoise, Stepping, measured
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import to_nanoseconds
 from pidoc_ros.ros.flow import PublishFailures
-from sim_node.inputs import Inputs
-from sim_node.lockstep import lockstep
-from sim_node.outbox import Outbox
-from sim_node.pacing import Pacing
-from sim_node.status import Stop, status_level, status_values
-from sim_node.stepping import Episode, MeasurementNoise, Stepping, measured
 
 VALUES = {"mu": 1.0, "x0": 1.0, "v0": 0.0, "dt": 0.25, "real_time_factor": 0.0,
           "duration": 0.0, "noise": 0.0, "noise_current": 0.0, "noise_additive": 0.0,

@@ -65,11 +65,11 @@ def held_in_import(command: list[str], module: str, tmp_path: Path) -> subproces
     ([str(BIN / "pidoc-node")], "pidoc-node", "torch._C"),
     ([sys.executable, "-m", "pidoc_ros.ros.pidoc_node"], "python -m pidoc_ros.ros.pidoc_node",
      "torch._C"),
-    ([sys.executable, "-m", "sim_node.node"], "python -m sim_node.node",
+    ([sys.executable, "-m", "pidoc_ros.nodes.sim.node"], "python -m pidoc_ros.nodes.sim.node",
      "rclpy._rclpy_pybind11"),
     ([str(BIN / "pidoc-echo"), "/vdp/charge"], "pidoc-echo", "rclpy._rclpy_pybind11"),
     ([str(BIN / "pidoc-train")], "pidoc-train", "torch._C"),      # torch, from inside main
-], ids=["pidoc-node", "python-m-pidoc_node", "python-m-sim_node", "pidoc-echo", "pidoc-train"])
+], ids=["pidoc-node", "python-m-pidoc_node", "python-m-sim-node", "pidoc-echo", "pidoc-train"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_stop_signal_during_the_start_up_import_is_one_line_and_130(command, program, module,
                                                                       sig, tmp_path):

@@ -5,7 +5,7 @@ import pytest
 from scipy.integrate import odeint
 
 from pidoc_ros.core.plant import add_noise, paper_time_grid, simulate
-from sim_node.vdp import VdpStepper
+from pidoc_ros.nodes.sim.vdp import VdpStepper
 
 
 def test_paper_grid():

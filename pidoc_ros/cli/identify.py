@@ -1,7 +1,7 @@
 """`pidoc-identify`: every estimator on the same windows, in one process; the tables of
 docs/identification.md.
 
-The data are the lock-step loop's (`sim_node.lockstep`), which is the graph's sample for
+The data are the lock-step loop's (`pidoc_ros.nodes.sim.lockstep`), which is the graph's sample for
 sample (tests/test_pinned_figures.py runs a row both ways): vdp_sim's stepper and noise
 draws, and vdp_controller's law. Two tables:
 
@@ -48,8 +48,8 @@ from pidoc_ros.core.identification import (
 from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.core.text import markdown_table
 from pidoc_ros.lifecycle import ExitCode, ignore_stop_signals, stop_on_signals
+from pidoc_ros.nodes.sim.lockstep import Loop, drift_from, lockstep
 from pidoc_ros.ros import tables
-from sim_node.lockstep import Loop, drift_from, lockstep
 
 from . import compare
 from .flags import OneLineParser

@@ -25,7 +25,8 @@ PR_SET_PDEATHSIG = 1
 # after SIGINT (a node's own stop, by design), then after SIGTERM, before SIGKILL
 STOP_GRACE_S = (NODE_STOP_LIMIT_S + 1.0, 3.0)
 
-MODULES = {tables.SIM_NODE: "sim_node.node", tables.PIDOC_NODE: "pidoc_ros.ros.pidoc_node",
+MODULES = {tables.SIM_NODE: "pidoc_ros.nodes.sim.node",
+           tables.PIDOC_NODE: "pidoc_ros.ros.pidoc_node",
            tables.MONITOR_NODE: "pidoc_ros.ros.monitor_node",
            tables.CONTROLLER_NODE: "pidoc_ros.ros.controller_node"}
 RECORDER = tables.RECORDER_NODE

@@ -2,7 +2,7 @@
 
 x is the capacitor charge, x' the current (dimensionless, as in the paper). This is the
 model every part shares: the offline runs simulate it as the paper's `odeint` call does, and
-the simulator node (`sim_node`) steps the same right-hand side and tolerances.
+the simulator node (`pidoc_ros/nodes/sim`) steps the same right-hand side and tolerances.
 """
 from __future__ import annotations
 

@@ -11,8 +11,8 @@ import numpy as np
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.plant import PAPER_DT
+from pidoc_ros.nodes.sim.stepping import Episode, MeasurementNoise
 from pidoc_ros.online.samples import NANO, to_nanoseconds
-from sim_node.stepping import Episode, MeasurementNoise
 
 
 @dataclass

@@ -14,11 +14,11 @@ from typing import NamedTuple
 import numpy as np
 
 from pidoc_ros.core.plant import add_noise
+from pidoc_ros.nodes.sim.inputs import Inputs
+from pidoc_ros.nodes.sim.outbox import Outbox
+from pidoc_ros.nodes.sim.pacing import Pacing
+from pidoc_ros.nodes.sim.vdp import VdpStepper
 from pidoc_ros.online.samples import to_nanoseconds
-from sim_node.inputs import Inputs
-from sim_node.outbox import Outbox
-from sim_node.pacing import Pacing
-from sim_node.vdp import VdpStepper
 
 REPORT_PERIOD_S = 5.0       # wall seconds between the reports of the stepping rate
 

@@ -29,6 +29,9 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.nodes.sim.status import Stop, status_level, status_values
+from pidoc_ros.nodes.sim.stepping import Stepping
+from pidoc_ros.nodes.sim.vdp import stepping_problem
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.wire import JointStates
 from pidoc_ros.ros import graph, tables
@@ -43,9 +46,6 @@ from pidoc_ros.ros.messages import (
     to_time,
 )
 from pidoc_ros.ros.runner import run_node, steady_timer
-from sim_node.status import Stop, status_level, status_values
-from sim_node.stepping import Stepping
-from sim_node.vdp import stepping_problem
 
 TICK_S = 0.01               # how often the executor hands the stepping loop a slice of time
 SLICE_S = 0.008             # wall time one slice may take before other callbacks get their turn

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim_node.stepping import Stepping
+from pidoc_ros.nodes.sim.stepping import Stepping
 
 
 @dataclass(frozen=True)
