@@ -4,9 +4,9 @@ The folders are the layers; each imports only the ones below it (tests/test_laye
 
     cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-compare,
              pidoc-identify, pidoc-hosts, pidoc-echo, pidoc-record
-    nodes    a folder per node, node.py its rclpy node (so far the simulator, nodes/sim)
-    ros      the graph contract and the nodes pidoc, pidoc_monitor, vdp_controller (rclpy)
-    online   windows of a sample stream, training beside an executor      (no rclpy)
+    nodes    a folder per node (sim, trainer, controller, monitor), node.py its rclpy node
+    ros      the graph contract and what every node shares in rclpy
+    online   what several nodes share: samples, wire format, trajectories  (no rclpy)
     paper    the paper's experiments, sweep and report                    (no rclpy)
     plots    the figures: one run's, an experiment's, the closed loop's   (no rclpy)
     core     settings, plant model, network and kernel, loss, training, metrics (no rclpy)
@@ -19,7 +19,7 @@ import os
 
 from pidoc_ros.lifecycle import guard_module_start
 
-# `python -m pidoc_ros.ros.pidoc_node` (as the commands start the nodes): Ctrl-C while the
+# `python -m pidoc_ros.nodes.trainer.node` (as the commands start the nodes): Ctrl-C while the
 # module's imports load torch is one line and exit code 130, as for the console scripts
 guard_module_start()
 

@@ -4,9 +4,9 @@ Ctrl-C while torch or rclpy loads is one line and exit code 130."""
 from pidoc_ros.lifecycle import launcher
 
 MODULES = {
-    "pidoc_sim": "pidoc_ros.nodes.sim.node", "pidoc_node": "pidoc_ros.ros.pidoc_node",
-    "pidoc_monitor": "pidoc_ros.ros.monitor_node",
-    "pidoc_controller": "pidoc_ros.ros.controller_node",
+    "pidoc_sim": "pidoc_ros.nodes.sim.node", "pidoc_node": "pidoc_ros.nodes.trainer.node",
+    "pidoc_monitor": "pidoc_ros.nodes.monitor.node",
+    "pidoc_controller": "pidoc_ros.nodes.controller.node",
     "pidoc_compare": "pidoc_ros.cli.compare", "pidoc_demo": "pidoc_ros.cli.demo",
     "pidoc_hosts": "pidoc_ros.cli.hosts", "pidoc_echo": "pidoc_ros.cli.echo",
     "pidoc_train": "pidoc_ros.cli.train", "pidoc_reproduce": "pidoc_ros.cli.reproduce",

@@ -78,7 +78,7 @@ def _stopped_starting(signum, _frame) -> None:
 
 
 def _program() -> str:
-    """The command as typed: pidoc-node, or python -m pidoc_ros.ros.pidoc_node (whose name
+    """The command as typed: pidoc-node, or python -m pidoc_ros.nodes.trainer.node (whose name
     only sys.orig_argv has while Python looks for it)."""
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)
     if spec is not None:

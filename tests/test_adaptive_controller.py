@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from pidoc_ros.core.control import Gains, control, desired_reference
 from pidoc_ros.core.identification import Estimate
-from pidoc_ros.online.model_waits import Hold, ModelWaits, WindowEnds
+from pidoc_ros.nodes.controller.model_waits import Hold, ModelWaits, WindowEnds
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.ros.graph import (
     COMMAND_QOS,

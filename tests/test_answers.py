@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pidoc_ros.core.control import Gains, control, desired_reference
-from pidoc_ros.online.answers import Answers
+from pidoc_ros.nodes.controller.answers import Answers
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.trajectories import Trajectory
 

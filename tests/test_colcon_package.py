@@ -381,8 +381,8 @@ def test_the_docs_node_takes_pidoc_ros_from_the_install_torch_from_the_venv_ros_
     venv, jazzy, install, env = built_as_the_docs_say
     python = (install / "pidoc_ros/lib/pidoc_ros/pidoc-node").read_text().splitlines()[0][2:]
     where = subprocess.run(
-        [python, "-c", "import pidoc_ros.ros.pidoc_node, torch, rclpy, diagnostic_msgs;"
-         "print(pidoc_ros.ros.pidoc_node.__file__, torch.__file__, rclpy.__file__,"
+        [python, "-c", "import pidoc_ros.nodes.trainer.node, torch, rclpy, diagnostic_msgs;"
+         "print(pidoc_ros.nodes.trainer.node.__file__, torch.__file__, rclpy.__file__,"
          "diagnostic_msgs.__file__)"],
         env=env, cwd=install.parent, capture_output=True, text=True, timeout=RUN_S)
     assert where.returncode == 0, where.stderr

@@ -3,16 +3,16 @@ warns of what is new since the last status."""
 import math
 
 from pidoc_ros.core.control import Gains
-from pidoc_ros.online.answers import Answers
-from pidoc_ros.online.controller_status import (
+from pidoc_ros.nodes.controller.answers import Answers
+from pidoc_ros.nodes.controller.held_commands import HeldCommands
+from pidoc_ros.nodes.controller.model_choice import ModelChoice
+from pidoc_ros.nodes.controller.model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.status import (
     RECENT_TROUBLE,
     Latencies,
     status_level,
     status_values,
 )
-from pidoc_ros.online.held_commands import HeldCommands
-from pidoc_ros.online.model_choice import ModelChoice
-from pidoc_ros.online.model_waits import HeldAnswers
 from pidoc_ros.online.samples import Sample
 
 

@@ -19,28 +19,28 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.control import Gains
 from pidoc_ros.core.identification import ESTIMATORS, IdentifySettings
 from pidoc_ros.core.plant import simulate
+from pidoc_ros.nodes.controller.answers import Answers
+from pidoc_ros.nodes.controller.held_commands import HeldCommands
+from pidoc_ros.nodes.controller.model_choice import ModelChoice
+from pidoc_ros.nodes.controller.model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.status import Latencies, status_values
+from pidoc_ros.nodes.monitor.monitor_input import input_values
+from pidoc_ros.nodes.monitor.pairing import Pair, WindowPairs
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.report_writer import ReportWriter
+from pidoc_ros.nodes.monitor.window_reports import WindowReports
 from pidoc_ros.nodes.sim.status import Stop
 from pidoc_ros.nodes.sim.status import status_values as sim_status_values
 from pidoc_ros.nodes.sim.stepping import Stepping
-from pidoc_ros.online import training_status
-from pidoc_ros.online.answers import Answers
-from pidoc_ros.online.controller_status import Latencies, status_values
-from pidoc_ros.online.held_commands import HeldCommands
-from pidoc_ros.online.latched_outbox import LatchedOutbox
-from pidoc_ros.online.model_board import ModelBoard
-from pidoc_ros.online.model_choice import ModelChoice
-from pidoc_ros.online.model_waits import HeldAnswers
-from pidoc_ros.online.monitor_input import input_values
-from pidoc_ros.online.pairing import Pair, WindowPairs
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.trainer import status as training_status
+from pidoc_ros.nodes.trainer.latched_outbox import LatchedOutbox
+from pidoc_ros.nodes.trainer.model_board import ModelBoard
+from pidoc_ros.nodes.trainer.windowing import Window, Windower
+from pidoc_ros.nodes.trainer.worker import Ending, Job, TrainingWorker
 from pidoc_ros.online.recordings import Recorded, Recordings
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.trajectories import Trajectory
-from pidoc_ros.online.window_reports import WindowReports
-from pidoc_ros.online.windowing import Window, Windower
-from pidoc_ros.online.worker import Ending, Job, TrainingWorker
 from pidoc_ros.ros.flow import PublishFailures
-from pidoc_ros.ros.report_writer import ReportWriter
 from pidoc_ros.ros.tables import SIM_PARAMETERS
 
 GRAPH_MD = Path(__file__).resolve().parent.parent / "docs" / "graph.md"

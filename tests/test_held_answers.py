@@ -2,8 +2,8 @@
 mu_source, released by a new estimate, a timeout or waiting switched off, in order."""
 import pytest
 
-from pidoc_ros.online.model_choice import ModelChoice
-from pidoc_ros.online.model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.model_choice import ModelChoice
+from pidoc_ros.nodes.controller.model_waits import HeldAnswers
 from pidoc_ros.online.samples import Sample
 
 DT = 0.01

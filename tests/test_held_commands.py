@@ -1,6 +1,6 @@
 """The commands a controller holds while its readers cannot take them: in order, bounded,
 sent as soon as they can be."""
-from pidoc_ros.online.held_commands import HeldCommands
+from pidoc_ros.nodes.controller.held_commands import HeldCommands
 
 
 class Readers:

@@ -1,7 +1,7 @@
 """The order in which trained windows go out on latched topics (`online.latched_outbox`)."""
 import math
 
-from pidoc_ros.online.latched_outbox import LatchedOutbox
+from pidoc_ros.nodes.trainer.latched_outbox import LatchedOutbox
 
 
 def test_windows_wait_in_order_and_the_oldest_goes_past_the_limit():

@@ -1,12 +1,12 @@
 """The architecture as a test: each layer imports only the layers below it, the pure layers
 never touch ROS, and no module imports itself back through others.
 
-    cli  >  ros  >  online, paper  >  plots  >  core           nodes/X  >  ros, online, core
+    cli  >  nodes/X  >  ros  >  online, paper  >  plots  >  core
 
 (plots: the figures, which the paper's report and the commands and nodes all draw), and
 every layer may use `pidoc_ros.lifecycle` (exit codes, stop signals), which uses none. In
 a node's folder (`pidoc_ros/nodes/X`) only `node.py` touches ROS: the folder's other modules
-are pure, on core, online and each other alone, and the commands (cli) may run them in
+are pure, on core, online, plots and each other alone, and the commands (cli) may run them in
 process.
 """
 import ast
@@ -35,16 +35,17 @@ WINGS = sorted(path.parent.name for path in (ROOT / "pidoc_ros/nodes").glob("*/n
 
 
 def wing_rules(wing: str) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]]:
-    """A node's folder: its node (and __init__) may use core, online, ros and the folder;
-    each other module is pure, on core, online and the folder's pure modules; (rules, the
-    pure modules)."""
+    """A node's folder: its node (and __init__) may use the layers below cli and the
+    folder; each other module is pure, on core, online, plots (the monitor's figures) and
+    the folder's pure modules; (rules, the pure modules)."""
     folder = f"pidoc_ros.nodes.{wing}"
     pure = tuple(sorted(f"{folder}.{path.stem}" for path in
                         (ROOT / "pidoc_ros/nodes" / wing).glob("*.py")
                         if path.stem not in ("node", "__init__")))
-    rules = {folder: ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.ros", folder, SHARED)}
-    rules.update({module: ("pidoc_ros.core", "pidoc_ros.online", *pure, SHARED)
-                  for module in pure})
+    rules = {folder: ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots",
+                      "pidoc_ros.paper", "pidoc_ros.ros", folder, SHARED)}
+    rules.update({module: ("pidoc_ros.core", "pidoc_ros.online", "pidoc_ros.plots", *pure,
+                           SHARED) for module in pure})
     return rules, pure
 
 

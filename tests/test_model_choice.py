@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from pidoc_ros.online.model_choice import NO_WINDOW, ModelChoice
+from pidoc_ros.nodes.controller.model_choice import NO_WINDOW, ModelChoice
 
 LIMIT = 10.0
 

@@ -2,9 +2,9 @@
 was dropped since the last status."""
 import math
 
-from pidoc_ros.online.monitor_input import drops, input_level, input_values
-from pidoc_ros.online.pairing import WindowPairs
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.monitor_input import drops, input_level, input_values
+from pidoc_ros.nodes.monitor.pairing import WindowPairs
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.samples import Sample
 
 

@@ -2,7 +2,7 @@ import json
 
 import numpy as np
 
-from pidoc_ros.ros.report_writer import ReportWriter
+from pidoc_ros.nodes.monitor.report_writer import ReportWriter
 
 
 class Log:

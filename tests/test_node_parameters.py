@@ -9,12 +9,12 @@ from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
+from pidoc_ros.nodes.controller.node import VdpController
+from pidoc_ros.nodes.monitor.node import PidocMonitor
 from pidoc_ros.nodes.sim.node import VdpSim
 from pidoc_ros.nodes.sim.stepping import MeasurementNoise
-from pidoc_ros.ros.controller_node import VdpController
-from pidoc_ros.ros.monitor_node import PidocMonitor
+from pidoc_ros.nodes.trainer.node import PidocNode, training_config
 from pidoc_ros.ros.parameters import parameter_values
-from pidoc_ros.ros.pidoc_node import PidocNode, training_config
 from pidoc_ros.ros.runner import StartupError
 
 pytestmark = pytest.mark.graph

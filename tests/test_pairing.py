@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 
-from pidoc_ros.online.pairing import WindowPairs, covered_until
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.pairing import WindowPairs, covered_until
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.trajectories import Trajectory
 

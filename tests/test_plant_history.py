@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.online.samples import Sample
 
 DT = 0.01

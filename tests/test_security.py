@@ -192,7 +192,7 @@ def one_line_refusal(done, elapsed: float) -> str:
 @pytest.mark.graph
 @pytest.mark.parametrize("command, node", [
     ([str(BIN / "pidoc-sim")], "vdp_sim"),
-    ([sys.executable, "-m", "pidoc_ros.ros.pidoc_node"], "pidoc")],
+    ([sys.executable, "-m", "pidoc_ros.nodes.trainer.node"], "pidoc")],
     ids=["pidoc-sim", "python-m-pidoc_node"])
 def test_enforce_without_a_keystore_refuses_a_node_in_one_line(command, node):
     done, elapsed = run(command, ENFORCE)

@@ -63,8 +63,8 @@ def held_in_import(command: list[str], module: str, tmp_path: Path) -> subproces
 @pytest.mark.graph
 @pytest.mark.parametrize("command, program, module", [
     ([str(BIN / "pidoc-node")], "pidoc-node", "torch._C"),
-    ([sys.executable, "-m", "pidoc_ros.ros.pidoc_node"], "python -m pidoc_ros.ros.pidoc_node",
-     "torch._C"),
+    ([sys.executable, "-m", "pidoc_ros.nodes.trainer.node"],
+     "python -m pidoc_ros.nodes.trainer.node", "torch._C"),
     ([sys.executable, "-m", "pidoc_ros.nodes.sim.node"], "python -m pidoc_ros.nodes.sim.node",
      "rclpy._rclpy_pybind11"),
     ([str(BIN / "pidoc-echo"), "/vdp/charge"], "pidoc-echo", "rclpy._rclpy_pybind11"),

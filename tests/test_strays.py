@@ -3,8 +3,8 @@ the windows are made of (the many variants here; the nodes' catalogue is test_ba
 import numpy as np
 import pytest
 
+from pidoc_ros.nodes.trainer.windowing import Windower
 from pidoc_ros.online.samples import CONFIRM_SAMPLES, JUMP_SPACINGS, Sample, Timeline
-from pidoc_ros.online.windowing import Windower
 
 DT, WINDOW, STRAY_X = 0.01, 10, 999.0
 AHEAD = [2, 10, 50, 99]                     # spacings ahead of the last real sample

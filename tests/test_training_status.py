@@ -8,12 +8,12 @@ import torch
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import ESTIMATORS, Estimate
 from pidoc_ros.core.training import TrainResult
-from pidoc_ros.online import training_status as status
-from pidoc_ros.online.latched_outbox import LatchedOutbox
-from pidoc_ros.online.model_board import ModelBoard
+from pidoc_ros.nodes.trainer import status
+from pidoc_ros.nodes.trainer.latched_outbox import LatchedOutbox
+from pidoc_ros.nodes.trainer.model_board import ModelBoard
+from pidoc_ros.nodes.trainer.windowing import Window, Windower
+from pidoc_ros.nodes.trainer.worker import Ending, Estimated, Job, Outcome
 from pidoc_ros.online.samples import Sample
-from pidoc_ros.online.windowing import Window, Windower
-from pidoc_ros.online.worker import Ending, Estimated, Job, Outcome
 
 NOT_TRAINED = {Ending.FAILED: 0, Ending.CANCELLED: 0}
 

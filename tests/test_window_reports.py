@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from pidoc_ros.online.pairing import Pair
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.pairing import Pair
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.window_reports import TRUE_FIGURES, WindowReports, grade
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.trajectories import Trajectory
-from pidoc_ros.online.window_reports import TRUE_FIGURES, WindowReports, grade
 
 DT = 0.01
 AMPLITUDE = 2.0

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from pidoc_ros.nodes.trainer.windowing import Windower
 from pidoc_ros.online.samples import CONFIRM_SAMPLES, Sample
-from pidoc_ros.online.windowing import Windower
 
 
 def feed(windower, times, x=None):

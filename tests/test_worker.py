@@ -6,9 +6,9 @@ import pytest
 
 from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.plant import simulate
-from pidoc_ros.online import worker as worker_module
-from pidoc_ros.online.windowing import Window
-from pidoc_ros.online.worker import Ending, Job, TrainingWorker
+from pidoc_ros.nodes.trainer import worker as worker_module
+from pidoc_ros.nodes.trainer.windowing import Window
+from pidoc_ros.nodes.trainer.worker import Ending, Job, TrainingWorker
 
 SMALL = PidocConfig(layers=1, neurons=6, max_iter=30)
 BENCHMARK = PidocConfig()

@@ -26,9 +26,9 @@ PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = (NODE_STOP_LIMIT_S + 1.0, 3.0)
 
 MODULES = {tables.SIM_NODE: "pidoc_ros.nodes.sim.node",
-           tables.PIDOC_NODE: "pidoc_ros.ros.pidoc_node",
-           tables.MONITOR_NODE: "pidoc_ros.ros.monitor_node",
-           tables.CONTROLLER_NODE: "pidoc_ros.ros.controller_node"}
+           tables.PIDOC_NODE: "pidoc_ros.nodes.trainer.node",
+           tables.MONITOR_NODE: "pidoc_ros.nodes.monitor.node",
+           tables.CONTROLLER_NODE: "pidoc_ros.nodes.controller.node"}
 RECORDER = tables.RECORDER_NODE
 BAG = "bag"                         # a command's recording of its run, in its output directory
 

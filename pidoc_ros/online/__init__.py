@@ -1,3 +1,3 @@
-"""Online training on a stream of samples: windows cut from the stream (drops counted) and a
-worker thread that trains them beside an executor. Imports `core` only; no rclpy, so the
-nodes stay thin and this is tested directly."""
+"""What several nodes share, without rclpy: samples and the time base, the wire format,
+trajectories and their checks, the rises of a status's counts; and the recorder's books
+(what it holds of each topic, what the stamps say it missed)."""

@@ -294,7 +294,7 @@ def _rcl_message(error: Exception) -> str:
 
 
 def _program(args: list[str], node_class: type[Node]) -> str:
-    """The command as it was typed: pidoc-node, or python -m pidoc_ros.ros.pidoc_node."""
+    """The command as it was typed: pidoc-node, or python -m pidoc_ros.nodes.trainer.node."""
     prog = Path(args[0]).name if args else ""
     if prog and not prog.endswith(".py"):
         return prog

@@ -8,11 +8,10 @@ from __future__ import annotations
 import math
 
 from pidoc_ros.core.identification import BASELINES, Estimate
-
-from .latched_outbox import WAITING_LIMIT, LatchedOutbox
-from .model_board import ModelBoard
-from .windowing import Windower
-from .worker import Ending, Estimated, Job, Outcome
+from pidoc_ros.nodes.trainer.latched_outbox import WAITING_LIMIT, LatchedOutbox
+from pidoc_ros.nodes.trainer.model_board import ModelBoard
+from pidoc_ros.nodes.trainer.windowing import Windower
+from pidoc_ros.nodes.trainer.worker import Ending, Estimated, Job, Outcome
 
 RISES = ("samples dropped", "samples missing",
          "windows skipped (training is slower than the windows arrive)")

@@ -11,10 +11,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .answers import Answers
-from .held_commands import HeldCommands
-from .model_choice import ModelChoice
-from .model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.answers import Answers
+from pidoc_ros.nodes.controller.held_commands import HeldCommands
+from pidoc_ros.nodes.controller.model_choice import ModelChoice
+from pidoc_ros.nodes.controller.model_waits import HeldAnswers
 
 # the counts whose rise since the last status is a WARN, and how its message names them
 RECENT_TROUBLE = {"samples_dropped": "samples dropped",

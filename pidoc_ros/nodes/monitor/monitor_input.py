@@ -2,8 +2,8 @@
 level that warns of what is new. Pure: the node counts the rises and publishes the status."""
 from __future__ import annotations
 
-from .pairing import WindowPairs
-from .plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.pairing import WindowPairs
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
 
 DROPS = ("samples", "truth samples", "commands", "trajectories")    # `drops`, in their order
 

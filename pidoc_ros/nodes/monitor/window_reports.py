@@ -12,10 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pidoc_ros.core.metrics import plant_tracking, trajectory_metrics
-
-from .pairing import Pair
-from .plant_history import PlantHistory, ReferenceHistory
-from .trajectories import desired_amplitude
+from pidoc_ros.nodes.monitor.pairing import Pair
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.online.trajectories import desired_amplitude
 
 # the plant's figures also given on vdp/truth, as true_<figure>
 TRUE_FIGURES = ("rmse_x", "plant_rmse_x", "plant_max_abs_error", "plant_reference_rmse_x")

@@ -8,8 +8,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-from .model_choice import PARAMETER, ModelChoice
-from .samples import Sample, Timeline
+from pidoc_ros.nodes.controller.model_choice import PARAMETER, ModelChoice
+from pidoc_ros.online.samples import Sample, Timeline
 
 
 @dataclass(frozen=True)

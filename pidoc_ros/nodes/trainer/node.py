@@ -24,21 +24,20 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.desired import desired_trajectory
 from pidoc_ros.core.identification import IdentifySettings, parse_estimators
 from pidoc_ros.lifecycle import ExitCode
-from pidoc_ros.online import training_status as status
-from pidoc_ros.online.latched_outbox import ACK_WAIT_S, LatchedOutbox
-from pidoc_ros.online.model_board import ModelBoard
+from pidoc_ros.nodes.trainer import status
+from pidoc_ros.nodes.trainer.latched_outbox import ACK_WAIT_S, LatchedOutbox
+from pidoc_ros.nodes.trainer.model_board import ModelBoard
+from pidoc_ros.nodes.trainer.windowing import Window, Windower
+from pidoc_ros.nodes.trainer.worker import Ending, Estimated, Job, Outcome, WindowWorkers
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import PENDING
-from pidoc_ros.online.windowing import Window, Windower
 from pidoc_ros.online.wire import JointStates
-from pidoc_ros.online.worker import Ending, Estimated, Job, Outcome, WindowWorkers
-
-from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
-from .flow import flush_status
-from .graph_node import GraphNode
-from .messages import model_msg, sample_from, subscribe_joint_states, trajectory_msg
-from .runner import run_node, steady_timer
+from pidoc_ros.ros import graph, tables
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
+from pidoc_ros.ros.flow import flush_status
+from pidoc_ros.ros.graph_node import GraphNode
+from pidoc_ros.ros.messages import model_msg, sample_from, subscribe_joint_states, trajectory_msg
+from pidoc_ros.ros.runner import run_node, steady_timer
 
 COLLECT_PERIOD_S = 0.05
 STATUS_PERIOD_S = 1.0

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .samples import Sample, Timeline
+from pidoc_ros.online.samples import Sample, Timeline
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,8 @@ from pidoc_ros.core.control import (
     control,
     desired_reference,
 )
-
-from .samples import Sample
-from .trajectories import Trajectory, placement_problem
+from pidoc_ros.online.samples import Sample
+from pidoc_ros.online.trajectories import Trajectory, placement_problem
 
 
 class Answers:

@@ -10,8 +10,13 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
-from .plant_history import PlantHistory, ReferenceHistory
-from .trajectories import Trajectory, desired_problem, pair_problem, placement_problem
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.online.trajectories import (
+    Trajectory,
+    desired_problem,
+    pair_problem,
+    placement_problem,
+)
 
 OTHER_HALF = {"control": "desired", "desired": "control"}
 

@@ -28,8 +28,7 @@ from pidoc_ros.core.config import PidocConfig
 from pidoc_ros.core.identification import BASELINES, Estimate, IdentifySettings
 from pidoc_ros.core.inverse import IdentifyFit
 from pidoc_ros.core.training import PidocFit, TrainResult, train
-
-from .windowing import Window
+from pidoc_ros.nodes.trainer.windowing import Window
 
 
 @dataclass

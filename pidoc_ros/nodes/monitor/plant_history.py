@@ -10,7 +10,7 @@ from collections import Counter
 
 import numpy as np
 
-from .samples import Sample, Timeline, to_nanoseconds
+from pidoc_ros.online.samples import Sample, Timeline, to_nanoseconds
 
 
 class _Stream:

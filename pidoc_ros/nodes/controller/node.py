@@ -35,19 +35,18 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.control import Gains
 from pidoc_ros.lifecycle import ExitCode
-from pidoc_ros.online.answers import Answers
-from pidoc_ros.online.controller_status import Latencies, status_level, status_values
-from pidoc_ros.online.held_commands import HeldCommands
-from pidoc_ros.online.model_choice import ModelChoice
-from pidoc_ros.online.model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.answers import Answers
+from pidoc_ros.nodes.controller.held_commands import HeldCommands
+from pidoc_ros.nodes.controller.model_choice import ModelChoice
+from pidoc_ros.nodes.controller.model_waits import HeldAnswers
+from pidoc_ros.nodes.controller.status import Latencies, status_level, status_values
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.wire import JointStates
-
-from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
-from .flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
-from .graph_node import GraphNode
-from .messages import (
+from pidoc_ros.ros import graph, tables
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
+from pidoc_ros.ros.flow import FINAL_ACK_S, PublishFailures, flush, flush_status, try_publish
+from pidoc_ros.ros.graph_node import GraphNode
+from pidoc_ros.ros.messages import (
     joint_state_msg,
     model_estimate,
     sample_from,
@@ -55,7 +54,7 @@ from .messages import (
     trajectory_from,
     window_number,
 )
-from .runner import run_node, steady_timer
+from pidoc_ros.ros.runner import run_node, steady_timer
 
 STATUS_PERIOD_S = 1.0
 HELD_CHECK_S = 0.005                 # how often held commands are retried

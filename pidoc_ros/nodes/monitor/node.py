@@ -22,19 +22,19 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.lifecycle import ExitCode
-from pidoc_ros.online.monitor_input import drops, input_level, input_values
-from pidoc_ros.online.pairing import WindowPairs, covered_until
-from pidoc_ros.online.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.monitor_input import drops, input_level, input_values
+from pidoc_ros.nodes.monitor.pairing import WindowPairs, covered_until
+from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
+from pidoc_ros.nodes.monitor.report_writer import ReportWriter
+from pidoc_ros.nodes.monitor.window_reports import WindowReports
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import PENDING
-from pidoc_ros.online.window_reports import WindowReports
 from pidoc_ros.online.wire import JointStates
-
-from . import graph, tables
-from .diagnostics import diagnostic_array, diagnostic_status
-from .flow import flush_status
-from .graph_node import GraphNode
-from .messages import (
+from pidoc_ros.ros import graph, tables
+from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
+from pidoc_ros.ros.flow import flush_status
+from pidoc_ros.ros.graph_node import GraphNode
+from pidoc_ros.ros.messages import (
     reference_from,
     sample_from,
     seconds,
@@ -42,8 +42,7 @@ from .messages import (
     trajectory_from,
     window_number,
 )
-from .report_writer import ReportWriter
-from .runner import StartupError, run_node, steady_timer
+from pidoc_ros.ros.runner import StartupError, run_node, steady_timer
 
 PLANT_HISTORY = 200_000          # samples of vdp/charge (and of vdp/truth) kept for comparison
 PLANT_WAIT_S = 5.0               # longest a window waits for the plant's samples over it
