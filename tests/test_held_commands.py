@@ -17,13 +17,13 @@ class Readers:
 
 def test_a_command_goes_at_once_while_the_readers_take_it():
     readers, held = Readers(), HeldCommands(limit=5)
-    assert not held.send(b"1", True, readers.send)
+    assert held.send(b"1", True, readers.send)
     assert readers.got == [b"1"] and (len(held), held.held, held.dropped) == (0, 0, 0)
 
 
 def test_commands_are_held_until_the_readers_match_then_sent_in_order():
     readers, held = Readers(), HeldCommands(limit=5)
-    assert held.send(b"1", False, readers.send) and held.send(b"2", False, readers.send)
+    assert not held.send(b"1", False, readers.send) and not held.send(b"2", False, readers.send)
     assert readers.got == [] and len(held) == 2
     assert not held.retry(readers.send)
     assert readers.got == [b"1", b"2"] and held.held == 2
@@ -31,9 +31,9 @@ def test_commands_are_held_until_the_readers_match_then_sent_in_order():
 
 def test_one_held_back_by_a_full_queue_keeps_those_after_it_behind_it():
     readers, held = Readers(taking=False), HeldCommands(limit=5)
-    assert held.send(b"1", True, readers.send)
+    assert not held.send(b"1", True, readers.send)
     readers.taking = True
-    assert held.send(b"2", True, readers.send)          # not before 1, though it could go
+    assert not held.send(b"2", True, readers.send)      # not before 1, though it could go
     assert readers.got == []
     assert not held.retry(readers.send) and readers.got == [b"1", b"2"]
 

@@ -1,4 +1,4 @@
-"""The whole network's forward pass and adjoint as one C kernel (`_kernels.c`), built on first use.
+"""The whole network's forward pass and adjoint as one C kernel (`_kernels.c`), built at install.
 
 Layer by layer, an evaluation of the network is a dozen passes over megabytes of
 activations and is bound by memory traffic; the kernel takes the points in blocks that

@@ -1,9 +1,6 @@
 """What a controller answers each sample with: its law's force toward the reference in force,
 the desired one (amplitude sin t) or the latest trajectory it accepted, and that reference.
 Outside a trajectory's span there is no reference: no force, counted as reference_missing.
-
-Pure: the controller node turns the messages into samples and trajectories (or the reasons
-they are refused), and the answers into commands.
 """
 from __future__ import annotations
 

@@ -1,8 +1,7 @@
 """The commands a controller holds back, in order, while their readers cannot take them: a
 command sent to nobody would be lost to them.
-
-Pure: the controller node says whether its readers have matched, and `send` publishes one
-command and says whether it went (False: a reader's full queue held it back, `flow`).
+The send it is given publishes one command and says whether it went (False: a reader's full
+queue held it back, `flow`).
 """
 from __future__ import annotations
 
@@ -26,15 +25,15 @@ class HeldCommands:
         return len(self._queue)
 
     def send(self, command: bytes, matched: bool, send: Send) -> bool:
-        """Send `command` now, or hold it behind the others; whether any is held."""
+        """Send `command` now, or hold it behind the others; whether it went now."""
         if not self._queue and matched and send(command):
-            return False
+            return True
         if len(self._queue) == self._limit:
             self._queue.popleft()
             self.dropped += 1
         self._queue.append(command)
         self.held += 1
-        return True
+        return False
 
     def retry(self, send: Send) -> bool:
         """Send the held commands, in order, until one does not go; whether any is held."""

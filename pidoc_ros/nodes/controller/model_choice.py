@@ -1,8 +1,5 @@
 """The model's mu in a controller's laws: the `mu_model` parameter, or pidoc's latest estimate
 of `mu_source` (an estimator's name) that passed `model_problem`.
-
-Pure: the controller node hands on the parameters and each pidoc/model message's estimates,
-and logs what this says.
 """
 from __future__ import annotations
 

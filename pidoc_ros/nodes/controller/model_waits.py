@@ -1,7 +1,5 @@
 """The answers a controller holds back until the plant's model has come (`wait_for_model`).
-
-Pure: the controller node says what came and when, answers what this hands back, and logs
-the holds it reports.
+A wait released hands back the answers it held, in order.
 """
 from __future__ import annotations
 

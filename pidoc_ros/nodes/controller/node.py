@@ -175,7 +175,7 @@ class VdpController(GraphNode):
     def _answer(self, msg: JointStates, sample, started: float) -> None:
         """Send the answer to a sample, stamped with its stamp."""
         command = joint_state_msg(msg.sec, msg.nanosec, *self._answers.answer(sample))
-        if self._held.send(command, self._readers_matched(), self._publish):
+        if not self._held.send(command, self._readers_matched(), self._publish):
             self._retry.reset()
         self._latencies.add(time.perf_counter() - started)
 

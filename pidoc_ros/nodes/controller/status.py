@@ -1,7 +1,5 @@
 """A controller's status on /diagnostics: its values, from the parts that keep them, and its
 level.
-
-Pure: the controller node hands its parts over and publishes what this gives.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The monitor's input status (`pidoc_monitor: input`): what it received and dropped, and a
-level that warns of what is new. Pure: the node counts the rises and publishes the status."""
+level that warns of what is new."""
 from __future__ import annotations
 
 from pidoc_ros.nodes.monitor.pairing import WindowPairs

@@ -2,8 +2,8 @@
 then held until the plant's samples over them have come.
 
 Trajectories are paired in the order they came, not by their stamps alone: the windows of
-successive episodes all start at t = 0, and two may arrive close together. Pure: the monitor
-node hands over what came and when, reports the pairs this hands back and logs the refusals.
+successive episodes all start at t = 0, and two may arrive close together. Each
+refusal comes back as its reason.
 """
 from __future__ import annotations
 

@@ -1,8 +1,5 @@
 """One window's report: how well its control trajectory, and the plant's samples over it,
 follow the desired one (docs/graph.md, "The result format"), graded against x_D's amplitude.
-
-Pure: the monitor node publishes the statuses this hands back, logs its line and has its
-files written.
 """
 from __future__ import annotations
 

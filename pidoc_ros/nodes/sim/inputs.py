@@ -1,8 +1,6 @@
 """What drives the circuit: the external force and the controller's command, and in
 lock-step the wait for the command that answers each sample.
-
-Pure: the node says what came and when, steps when `lockstep_turn` says so, and logs what
-was refused.
+`lockstep_turn` says when the next step may go; each refusal comes back as its reason.
 """
 from __future__ import annotations
 

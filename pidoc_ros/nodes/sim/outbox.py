@@ -1,6 +1,4 @@
 """A step's messages on their way out: the truth first, then the sample as measured.
-
-Pure: the node publishes what this hands it, and says whether a reader took it.
 """
 from __future__ import annotations
 

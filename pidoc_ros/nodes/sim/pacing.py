@@ -1,6 +1,5 @@
 """How fast the simulator steps: `real_time_factor` simulated seconds to the wall second.
-
-Pure: the node says the wall time and the step it has reached, and steps what is due.
+Given the wall time and the step reached, it says how many steps are due.
 """
 from __future__ import annotations
 

@@ -1,6 +1,4 @@
 """vdp_sim's status on /diagnostics: its values, and the level they give.
-
-Pure: the node publishes what this computes, once a second and at the stop.
 """
 from __future__ import annotations
 

@@ -1,9 +1,7 @@
 """The simulator's stepping, without ROS: episodes of the circuit's samples on the grid k dt,
 paced, in lock-step with a controller when asked, each step's truth and sample out in order.
-
-Pure: the node hands `Stepping` its parameters, how to publish and how to report what it
-met on the way (it logs that), and calls it from its timer, its subscriptions and its reset
-service.
+`Stepping` takes the parameters, a way to publish and a way to report what it meets on the
+way.
 """
 from __future__ import annotations
 
