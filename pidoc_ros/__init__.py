@@ -4,7 +4,7 @@ The folders are the layers; each imports only the ones below it (tests/test_laye
 
     cli      entry points: pidoc-train, pidoc-reproduce, pidoc-demo, pidoc-compare,
              pidoc-identify, pidoc-hosts, pidoc-echo, pidoc-record
-    nodes    a folder per node (sim, trainer, controller, monitor), node.py its rclpy node
+    nodes    a folder per node (sim, trainer, controller, monitor, recorder); node.py: rclpy
     ros      the graph contract and what every node shares in rclpy
     online   what several nodes share: samples, wire format, trajectories  (no rclpy)
     paper    the paper's experiments, sweep and report                    (no rclpy)

@@ -10,7 +10,7 @@ MODULES = {
     "pidoc_compare": "pidoc_ros.cli.compare", "pidoc_demo": "pidoc_ros.cli.demo",
     "pidoc_hosts": "pidoc_ros.cli.hosts", "pidoc_echo": "pidoc_ros.cli.echo",
     "pidoc_train": "pidoc_ros.cli.train", "pidoc_reproduce": "pidoc_ros.cli.reproduce",
-    "pidoc_record": "pidoc_ros.cli.record", "pidoc_identify": "pidoc_ros.cli.identify",
+    "pidoc_record": "pidoc_ros.nodes.recorder.node", "pidoc_identify": "pidoc_ros.cli.identify",
 }
 
 

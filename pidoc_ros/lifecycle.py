@@ -1,5 +1,6 @@
 """How every process of the project ends, and how it hears that it should: one list of exit
-codes for the nodes and the commands, and the stop signals as an event.
+codes for the nodes and the commands, the stop signals as an event, and a parser whose usage
+errors are one line and exit code 2.
 
 A script that runs them reads the code: 0 all went well, 1 something it ran did not, 2 it
 could not start as asked, 130 a signal stopped it first.
@@ -12,6 +13,7 @@ wherever the KeyboardInterrupt landed. Before that guard, in the interpreter's o
 """
 from __future__ import annotations
 
+import argparse
 import enum
 import importlib
 import os
@@ -103,3 +105,10 @@ def ignore_stop_signals() -> None:
     end it with -2 and a traceback instead of the exit code already decided."""
     for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with an error as one line on stderr and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pidoc_ros.online.coverage import Missed, missed_stamps, missed_text
+from pidoc_ros.nodes.recorder.coverage import Missed, missed_stamps, missed_text
 
 DT_NS = 10_003_334                 # the paper's dt, 30 / 2999 s, as whole nanoseconds
 

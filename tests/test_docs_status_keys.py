@@ -29,6 +29,7 @@ from pidoc_ros.nodes.monitor.pairing import Pair, WindowPairs
 from pidoc_ros.nodes.monitor.plant_history import PlantHistory, ReferenceHistory
 from pidoc_ros.nodes.monitor.report_writer import ReportWriter
 from pidoc_ros.nodes.monitor.window_reports import WindowReports
+from pidoc_ros.nodes.recorder.recordings import Recorded, Recordings
 from pidoc_ros.nodes.sim.status import Stop
 from pidoc_ros.nodes.sim.status import status_values as sim_status_values
 from pidoc_ros.nodes.sim.stepping import Stepping
@@ -37,7 +38,6 @@ from pidoc_ros.nodes.trainer.latched_outbox import LatchedOutbox
 from pidoc_ros.nodes.trainer.model_board import ModelBoard
 from pidoc_ros.nodes.trainer.windowing import Window, Windower
 from pidoc_ros.nodes.trainer.worker import Ending, Job, TrainingWorker
-from pidoc_ros.online.recordings import Recorded, Recordings
 from pidoc_ros.online.samples import Sample
 from pidoc_ros.online.trajectories import Trajectory
 from pidoc_ros.ros.flow import PublishFailures

@@ -13,13 +13,13 @@ from pidoc_ros.cli.echo import (
     TRUNCATE,
     field_problem,
     message_to_dict,
-    offered_by_all,
     select_field,
     to_yaml,
 )
 from pidoc_ros.lifecycle import ExitCode
 from pidoc_ros.ros.graph import LATCHED_QOS
 from pidoc_ros.ros.messages import trajectory_msg
+from pidoc_ros.ros.topics import offered_by_all
 
 POINTS = 200
 
@@ -81,20 +81,22 @@ def test_echo_replays_a_latched_topic_to_a_late_reader():
         listener.close()
 
 
-def test_a_policy_only_some_publishers_offer_is_not_asked_for_and_that_is_said(capsys):
+def test_a_policy_only_some_publishers_offer_is_not_asked_for_and_that_is_said():
     def publishers(*reliabilities):
         return [SimpleNamespace(qos_profile=QoSProfile(depth=1, reliability=r))
                 for r in reliabilities]
 
+    said = []
     reliable, best_effort = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
-    assert offered_by_all(publishers(reliable, reliable), "reliability", reliable, "lost")
-    assert not offered_by_all(publishers(best_effort), "reliability", reliable, "lost")
-    assert capsys.readouterr().err == ""
+    assert offered_by_all(publishers(reliable, reliable), "reliability", reliable, "lost",
+                          said.append)
+    assert not offered_by_all(publishers(best_effort), "reliability", reliable, "lost",
+                              said.append)
+    assert said == []
     assert not offered_by_all(publishers(reliable, best_effort), "reliability", reliable,
-                              "some may be lost")
-    assert capsys.readouterr().err == ("pidoc-echo: 1 of 2 publishers offer reliability "
-                                       "reliable; reading at the others' level, so some may "
-                                       "be lost\n")
+                              "some may be lost", said.append)
+    assert said == ["1 of 2 publishers offer reliability reliable; reading at the others' "
+                    "level, so some may be lost"]
 
 
 @pytest.mark.graph

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 
 from pidoc_ros.cli.processes import STOP_GRACE_S, tie_to_parent
-from pidoc_ros.cli.record import TYPESTORE
+from pidoc_ros.nodes.recorder.node import TYPESTORE
 from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.graph import DIAGNOSTICS_QOS, FORCE_QOS, LATCHED_QOS, SAMPLE_QOS
 from pidoc_ros.ros.messages import nanoseconds, to_time, trajectory_msg
@@ -32,7 +32,7 @@ RECORDER_STATUS = "pidoc_record: recording"
 
 
 def recorder(*args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "pidoc_ros.cli.record", *args],
+    return subprocess.Popen([sys.executable, "-m", "pidoc_ros.nodes.recorder.node", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             preexec_fn=tie_to_parent, env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
@@ -227,8 +227,8 @@ def test_a_recorder_that_joins_late_says_how_many_samples_it_never_received(tmp_
 
 def test_an_existing_out_dir_is_refused_in_one_line(tmp_path):
     (tmp_path / "bag").mkdir()
-    done = subprocess.run([sys.executable, "-m", "pidoc_ros.cli.record", str(tmp_path / "bag")],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run([sys.executable, "-m", "pidoc_ros.nodes.recorder.node",
+                           str(tmp_path / "bag")], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "exists already" in done.stderr, done.stderr
     assert list((tmp_path / "bag").iterdir()) == []
@@ -236,7 +236,7 @@ def test_an_existing_out_dir_is_refused_in_one_line(tmp_path):
 
 def test_an_out_dir_that_cannot_be_made_is_refused_in_one_line(tmp_path):
     (tmp_path / "file").write_text("")
-    done = subprocess.run([sys.executable, "-m", "pidoc_ros.cli.record",
+    done = subprocess.run([sys.executable, "-m", "pidoc_ros.nodes.recorder.node",
                            str(tmp_path / "file" / "bag")], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 2

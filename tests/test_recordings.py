@@ -1,7 +1,7 @@
 """What pidoc-record says of its topics, without a graph or a bag (`online.recordings`)."""
 import struct
 
-from pidoc_ros.online.recordings import Recorded, Recordings, counts_text, header_stamp_ns
+from pidoc_ros.nodes.recorder.recordings import Recorded, Recordings, counts_text, header_stamp_ns
 
 DT_NS = 10_000_000
 

@@ -35,13 +35,13 @@ from pidoc_ros.core.config import SETTINGS
 from pidoc_ros.core.files import from_json, to_json, write_whole
 from pidoc_ros.core.identification import BASELINES
 from pidoc_ros.core.plant import PAPER_DT
-from pidoc_ros.lifecycle import ExitCode, stop_on_signals
+from pidoc_ros.lifecycle import ExitCode, OneLineParser, stop_on_signals
 from pidoc_ros.paper.cluster import Cluster, ClusterError
 from pidoc_ros.paper.sweep import SweepProgress
 
 from .compare_tables import tables_text, write_figure
 from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
-from .flags import OneLineParser, add_setting_flags, check_setting_flags
+from .flags import add_setting_flags, check_setting_flags
 from .processes import Child, chosen_domain, start, stop_all
 from .refusals import (
     COMPARE_RUN,

@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 from pidoc_ros.core.identification import CHANNELS, ESTIMATORS
-from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.lifecycle import ExitCode, OneLineParser
 from pidoc_ros.ros import tables
 
 from .episodes import LoopSpec
-from .flags import OneLineParser, add_setting_flags
+from .flags import add_setting_flags
 from .graph_runner import (
     PIDOC_FLAGS,
     SIM_FLAGS,

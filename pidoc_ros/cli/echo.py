@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import array
-import importlib
 import sys
 import time
 
@@ -17,12 +16,11 @@ import rclpy
 import yaml
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from pidoc_ros.lifecycle import ExitCode, stop_on_signals
+from pidoc_ros.lifecycle import ExitCode, OneLineParser, stop_on_signals
+from pidoc_ros.ros.topics import matching_qos, message_class
 
-from .flags import OneLineParser
 from .refusals import check_security
 
 TRUNCATE = 128
@@ -70,36 +68,8 @@ def field_problem(msg_class, path: str) -> str | None:
     return None
 
 
-def message_class(type_name: str):
-    """'trajectory_msgs/msg/JointTrajectory' -> the class."""
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
-
-
-def matching_qos(node: Node, topic: str) -> QoSProfile:
-    """As ros2 topic echo: reliable and transient local only when every publisher offers it,
-    and a word on stderr where only some do (the others' messages may then be missed)."""
-    publishers = node.get_publishers_info_by_topic(topic)
-    reliable = offered_by_all(publishers, "reliability", ReliabilityPolicy.RELIABLE,
-                              "some reliable publishers' messages may be dropped")
-    latched = offered_by_all(publishers, "durability", DurabilityPolicy.TRANSIENT_LOCAL,
-                             "the messages published before this reader joined are not "
-                             "replayed")
-    return QoSProfile(
-        depth=10,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def offered_by_all(publishers, policy: str, wanted, otherwise: str) -> bool:
-    """Whether every publisher offers `wanted`; said on stderr, with what follows
-    (`otherwise`), where only some do."""
-    offering = sum(getattr(p.qos_profile, policy) == wanted for p in publishers)
-    if 0 < offering < len(publishers):
-        print(f"pidoc-echo: {offering} of {len(publishers)} publishers offer {policy} "
-              f"{wanted.name.lower()}; reading at the others' level, so {otherwise}",
-              file=sys.stderr)
-    return bool(publishers) and offering == len(publishers)
+def _warn(line: str) -> None:
+    print(f"pidoc-echo: {line}", file=sys.stderr)
 
 
 def wait_for_type(node: Node, executor, topic: str, timeout: float, stop) -> str | None:
@@ -140,7 +110,7 @@ def subscribe_and_spin(node: Node, executor, args: argparse.Namespace, topic: st
     """Print messages until stopped, --once is satisfied, or --timeout passes without one."""
     received: list[float] = []
     node.create_subscription(message_class(type_name), topic, printer(args, received),
-                             matching_qos(node, topic))
+                             matching_qos(node, topic, _warn))
     started = time.monotonic()
     while not stop() and not (args.once and received):
         executor.spin_once(timeout_sec=0.1)

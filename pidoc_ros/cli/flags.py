@@ -9,13 +9,6 @@ import math
 from pidoc_ros.core.settings import Setting
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse, with an error as one line on stderr and exit code 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
 def flag(setting: Setting) -> str:
     return "--" + setting.name.replace("_", "-")
 

@@ -28,10 +28,10 @@ from pathlib import Path
 
 from pidoc_ros.core.files import to_json
 from pidoc_ros.core.text import cell
-from pidoc_ros.lifecycle import ExitCode
+from pidoc_ros.lifecycle import ExitCode, OneLineParser
 from pidoc_ros.ros import tables
 
-from .flags import OneLineParser, add_setting_flags
+from .flags import add_setting_flags
 from .graph_runner import (
     PIDOC_FLAGS,
     SIM_FLAGS,

@@ -47,12 +47,11 @@ from pidoc_ros.core.identification import (
 )
 from pidoc_ros.core.metrics import plant_tracking
 from pidoc_ros.core.text import markdown_table
-from pidoc_ros.lifecycle import ExitCode, ignore_stop_signals, stop_on_signals
+from pidoc_ros.lifecycle import ExitCode, OneLineParser, ignore_stop_signals, stop_on_signals
 from pidoc_ros.nodes.sim.lockstep import Loop, drift_from, lockstep
 from pidoc_ros.ros import tables
 
 from . import compare
-from .flags import OneLineParser
 from .refusals import IDENTIFY_RUN, check_output_directory
 
 PLANT_MU = 1.5

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pidoc_ros.lifecycle import NODE_STOP_LIMIT_S
+from pidoc_ros.nodes.recorder.bag import bag_summary
 from pidoc_ros.ros import tables
 
 PR_SET_PDEATHSIG = 1
@@ -76,13 +77,12 @@ def recorder_child(bag: Path, logs: Path) -> Child:
     if bag.exists():
         raise ValueError(f"{bag} must be an earlier run's bag or absent (it holds other "
                          "files); move it away")
-    return Child(RECORDER, [sys.executable, "-m", "pidoc_ros.cli.record", str(bag)],
+    return Child(RECORDER, [sys.executable, "-m", "pidoc_ros.nodes.recorder.node", str(bag)],
                  logs / f"{RECORDER}.log")
 
 
 def print_recording(bag: Path, recorder: Child) -> None:
     """What the recorder wrote, once it has stopped."""
-    from .record import bag_summary  # rclpy: only once the children are forked
 
     print(f"recording: {bag_summary(bag)} (pidoc-record's log: {recorder.log_path})")
 

@@ -17,13 +17,13 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
-from pidoc_ros.lifecycle import ExitCode, start_up_done
+from pidoc_ros.lifecycle import ExitCode, OneLineParser, start_up_done
 from pidoc_ros.paper.cluster import Cluster, ClusterError
 from pidoc_ros.paper.experiments import EXPERIMENTS
 from pidoc_ros.paper.report import write_outputs
 from pidoc_ros.paper.sweep import SweepOutcome, planned_runs, sweep
 
-from .flags import OneLineParser, add_setting_flags
+from .flags import add_setting_flags
 from .refusals import REPRODUCE_RUN, check_output_directory
 
 SWEEP_SETTINGS = [SETTINGS["max_iter"], SETTINGS["dtype"], SETTINGS["reduction"],

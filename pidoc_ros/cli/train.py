@@ -8,9 +8,9 @@ import time
 
 from pidoc_ros.core.config import SETTINGS, ConfigError, PidocConfig
 from pidoc_ros.core.files import to_json, why_unwritable
-from pidoc_ros.lifecycle import ExitCode, start_up_done
+from pidoc_ros.lifecycle import ExitCode, OneLineParser, start_up_done
 
-from .flags import OneLineParser, add_setting_flags
+from .flags import add_setting_flags
 
 PROGRESS_PERIOD_S = 1.0
 

@@ -32,12 +32,10 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_typestore
 
-from pidoc_ros.core.files import why_unwritable
-from pidoc_ros.lifecycle import ExitCode
-from pidoc_ros.online.recordings import Recorded, Recordings, counts_text
+from pidoc_ros.lifecycle import ExitCode, OneLineParser
 from pidoc_ros.online.rises import Rises
 from pidoc_ros.online.samples import NANO
 from pidoc_ros.ros import graph, tables
@@ -45,9 +43,10 @@ from pidoc_ros.ros.diagnostics import diagnostic_array, diagnostic_status
 from pidoc_ros.ros.flow import flush_status
 from pidoc_ros.ros.graph_node import GraphNode
 from pidoc_ros.ros.runner import StartupError, run_node, steady_timer
+from pidoc_ros.ros.topics import matching_qos, message_class
 
-from .echo import matching_qos, message_class
-from .flags import OneLineParser
+from .bag import bag_problem
+from .recordings import Recorded, Recordings, counts_text
 
 NAME = tables.RECORDER_NODE
 RECORDING_TASK = "recording"
@@ -96,15 +95,6 @@ def definition_problem(publishers) -> str | None:
         return (f"{type_name} is published with type hash {', '.join(offered)}, rosbags' Jazzy "
                 f"definition has {expected}: the bag's schema would not describe the data")
     return None
-
-
-def bag_summary(bag: Path) -> str:
-    """What a closed bag's metadata lists, in the recorder's words; or that there is none."""
-    try:
-        with Reader(bag) as reader:
-            return f"{bag}, {counts_text({c.topic: c.msgcount for c in reader.connections})}"
-    except (OSError, ReaderError) as error:
-        return f"no closed bag at {bag} ({error})"
 
 
 class BagRecorder(GraphNode):
@@ -158,7 +148,8 @@ class BagRecorder(GraphNode):
             self._topics.refused[topic] = problem
             self.get_logger().warning(f"not recording {topic}: {problem}")
             return
-        qos = matching_qos(self, topic)       # this node's statuses offer the most: no change
+        # this node's statuses offer the most: no change
+        qos = matching_qos(self, topic, self.get_logger().warning)
         qos.history = HistoryPolicy.KEEP_ALL
         record = Recorded(topic, self._writer.add_connection(
             topic, type_name, typestore=TYPESTORE,
@@ -229,15 +220,6 @@ class BagRecorder(GraphNode):
         log = self.get_logger()
         {"ERROR": log.error, "WARN": log.warning, "OK": log.info}[level](line)
         return ExitCode.FAILED if level == "ERROR" else ExitCode.OK
-
-
-def bag_problem(path: Path) -> str | None:
-    """Why no bag can be made at `path`, or None: a bag is a new directory, never one that
-    exists (rosbag2 refuses to write into one too)."""
-    if path.exists() or path.is_symlink():
-        return "exists already: a bag is written into a new directory"
-    problem = why_unwritable(path.parent, "directory")
-    return None if problem is None else f"cannot be made in {path.parent}: {problem}"
 
 
 def build_parser() -> OneLineParser:

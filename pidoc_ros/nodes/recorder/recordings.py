@@ -11,8 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pidoc_ros.online.samples import NANO
+
 from .coverage import Missed, missed_stamps, missed_text
-from .samples import NANO
 
 
 @dataclass
