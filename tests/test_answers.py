@@ -60,7 +60,7 @@ def test_a_refused_trajectory_leaves_the_one_followed_in_force_and_is_counted_by
     assert following.follow("not_finite") == (
         None, "refusing a reference trajectory: not_finite (1 refused in all); no reference")
     following.follow(trajectory(0.0))
-    assert following.take(sample(0.05)) is not None
+    assert following.admit(sample(0.05)) is not None
     info, warning = following.follow(trajectory(5.0))        # far ahead of the samples
     assert info is None and warning == ("refusing a reference trajectory: ahead_of_samples "
                                         "(2 refused in all); following the last one")
@@ -71,11 +71,11 @@ def test_a_refused_trajectory_leaves_the_one_followed_in_force_and_is_counted_by
 def test_samples_without_a_velocity_or_refused_are_dropped():
     taking = answers()
     assert not taking.seen
-    assert taking.take("out_of_range") is None
-    assert taking.take(sample(0.0, x_dot=math.nan)) is None
+    assert taking.admit("out_of_range") is None
+    assert taking.admit(sample(0.0, x_dot=math.nan)) is None
     assert taking.seen and (taking.dropped, taking.taken) == (2, 0)
     assert taking.latest_sample == -math.inf
-    assert taking.take(sample(0.3)) == sample(0.3)
+    assert taking.admit(sample(0.3)) == sample(0.3)
     assert (taking.taken, taking.latest_sample) == (1, 0.3)
 
 

@@ -25,7 +25,7 @@ def values(answers: Answers | None = None, unacknowledged=()) -> dict:
         answers = Answers()
         answers.set("pd", "desired", 2.0, Gains())
     model = ModelChoice("pinn", 1.0, 10.0)
-    model.take({"pinn": 1.5}, "1.5", 4)
+    model.keep_estimates({"pinn": 1.5}, "1.5", 4)
     held_answers = HeldAnswers(model, limit=10)
     held_answers.set(0, 1.0)
     return status_values(answers, model, held_answers, HeldCommands(10), Latencies(10),
@@ -45,7 +45,7 @@ def test_the_values_name_the_model_in_use_and_the_counts_by_reason():
     answers.set("pd", "trajectory", 2.0, Gains())
     answers.follow("bad_stamp")
     answers.follow("bad_stamp")
-    answers.take(Sample(0.0, 0.0, math.nan, math.nan))
+    answers.admit(Sample(0.0, 0.0, math.nan, math.nan))
     status = values(answers)
     assert (status["law"], status["reference"]) == ("pd", "trajectory")
     assert (status["mu_source"], status["mu_model"], status["model_window"]) == ("pinn", 1.5, 4)

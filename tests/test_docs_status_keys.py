@@ -149,7 +149,7 @@ def plant_stream(points=700, dt=0.01, t0=0.0) -> PlantHistory:
     history = PlantHistory(kept=10_000)
     for k in range(points):
         t = t0 + k * dt
-        history.take(Sample(t, 2.0 * math.sin(t), 2.0 * math.cos(t), 0.1))
+        history.add_sample(Sample(t, 2.0 * math.sin(t), 2.0 * math.cos(t), 0.1))
     return history
 
 
@@ -169,11 +169,11 @@ def test_pidoc_monitor_reports():
 
 def test_pidoc_monitor_input(tmp_path):
     plant, truth = plant_stream(), plant_stream()
-    plant.take("not_finite")
+    plant.add_sample("not_finite")
     references = ReferenceHistory(100)
-    references.take("no_joint")
+    references.add_reference("no_joint")
     windows = WindowPairs(10, 5.0)
-    windows.take("control", 0.0, 0, "no_points", plant, 0.0)
+    windows.add_trajectory("control", 0.0, 0, "no_points", plant, 0.0)
     writer = ReportWriter(tmp_path, logging.getLogger("test"))
     try:
         carried = [input_values(plant, truth, references, windows, 0),
@@ -192,7 +192,7 @@ def test_vdp_controller_control():
     held_answers = HeldAnswers(model, limit=10)
     held_answers.set(0, 1.0)
     for t in (0.0, 0.01, 0.01):                          # the last: a duplicate stamp
-        sample = answers.take(Sample(t, 1.0, 0.0, math.nan))
+        sample = answers.admit(Sample(t, 1.0, 0.0, math.nan))
         held_answers.at_once(sample, sample)
     carried = status_values(answers, model, held_answers, HeldCommands(10), Latencies(10),
                             PublishFailures(), [], 0.0)

@@ -26,7 +26,7 @@ def test_every_third_sample_is_held_and_those_after_it_wait_behind_it():
     assert answers.due(10.0) == ([], [("holding the answer to t = 0.02 s until a new pinn "
                                        "estimate comes", None)])
     assert answers.waiting and len(answers) == 3
-    answers.model.take({"pinn": 1.5}, "1.5", 1)
+    answers.model.keep_estimates({"pinn": 1.5}, "1.5", 1)
     items, notes = answers.due(12.5)
     assert items == [2, 3, 4] and not answers.waiting
     assert notes == [("the answer to t = 0.02 s released after 2.5 s by window 1's estimate; "

@@ -14,12 +14,12 @@ class Writer:
 
 def test_the_counts_come_under_their_keys_with_each_reason_apart():
     plant, truth, references = PlantHistory(kept=10), PlantHistory(kept=10), ReferenceHistory(10)
-    plant.take(Sample(0.0, 0.0, 0.0, 0.0))
-    plant.take("not_finite")
-    references.take("no_joint")
-    references.take(Sample(0.0, math.nan, math.nan, math.nan))
+    plant.add_sample(Sample(0.0, 0.0, 0.0, 0.0))
+    plant.add_sample("not_finite")
+    references.add_reference("no_joint")
+    references.add_reference(Sample(0.0, math.nan, math.nan, math.nan))
     windows = WindowPairs(limit=3, wait_s=5.0)
-    windows.take("control", 0.0, None, "no_points", plant, now=0.0)
+    windows.add_trajectory("control", 0.0, None, "no_points", plant, now=0.0)
     values = input_values(plant, truth, references, windows, reports=2)
     assert values == {
         "samples_received": 2, "samples_accepted": 1, "samples_dropped": 1,

@@ -26,7 +26,8 @@ def stream(points=700, offset=0.0) -> PlantHistory:
     history = PlantHistory(kept=10_000)
     for k in range(points):
         t = k * DT
-        history.take(Sample(t, AMPLITUDE * math.sin(t) + offset, AMPLITUDE * math.cos(t), 0.1))
+        history.add_sample(Sample(t, AMPLITUDE * math.sin(t) + offset, AMPLITUDE * math.cos(t),
+                                  0.1))
     return history
 
 

@@ -49,7 +49,7 @@ class Answers:
         follows = trajectories if self.reference == "trajectory" else f"{self.amplitude:g} sin t"
         return f"{self.law} on {samples} -> {commands}, reference {self.reference} ({follows})"
 
-    def take(self, sample: Sample | str) -> Sample | None:
+    def admit(self, sample: Sample | str) -> Sample | None:
         """The sample to answer, or None: it was dropped (the laws need x')."""
         if isinstance(sample, str) or math.isnan(sample.x_dot):
             self.dropped += 1

@@ -59,7 +59,7 @@ class ModelChoice:
                     f"{source}; mu_model stays {self}")
         return None
 
-    def take(self, estimates: dict[str, float | str | None], written: str,
+    def keep_estimates(self, estimates: dict[str, float | str | None], written: str,
              window: int | None) -> tuple[str | None, str | None]:
         """Keep each source's estimate of a window that passes (`estimates`: source -> mu, why
         there is none, or None where the message does not carry it; `written`: the text of the

@@ -77,7 +77,7 @@ class VdpController(GraphNode):
         self._answers, self._held_answers = Answers(), HeldAnswers(self._model, HELD_LIMIT)
         self._read_parameters(values)
         self._held, self._latencies = HeldCommands(HELD_LIMIT), Latencies(LATENCY_WINDOW)
-        self._publish_failures, self._troubles = PublishFailures(), Rises()
+        self._publish_failures, self._rises = PublishFailures(), Rises()
         self._unacknowledged_at_stop: list[str] = []
         self._status_name = graph.status_name(self.get_fully_qualified_name(),
                                               graph.CONTROLLER_TASK)
@@ -129,7 +129,7 @@ class VdpController(GraphNode):
     def _on_model(self, msg: DiagnosticArray) -> None:
         key = graph.MODEL_ESTIMATES.get(self._model.source)
         written = next((p.value for s in msg.status for p in s.values if p.key == key), "")
-        taken, refused = self._model.take(
+        taken, refused = self._model.keep_estimates(
             {source: model_estimate(msg, source) for source in graph.MODEL_ESTIMATES},
             written, window_number(msg))
         if refused is not None:
@@ -150,7 +150,7 @@ class VdpController(GraphNode):
 
     def _on_sample(self, msg: JointStates) -> None:
         started = time.perf_counter()
-        sample = self._answers.take(sample_from(msg, self._sample_bound))
+        sample = self._answers.admit(sample_from(msg, self._sample_bound))
         if sample is None:
             return
         if self._held_answers.at_once((msg, sample), sample):
@@ -190,7 +190,7 @@ class VdpController(GraphNode):
         values = status_values(self._answers, self._model, self._held_answers, self._held,
                                self._latencies, self._publish_failures,
                                self._unacknowledged_at_stop, time.monotonic())
-        level, message = status_level(values, self._troubles.since_last, None if self._answers.seen
+        level, message = status_level(values, self._rises.since_last, None if self._answers.seen
                                       else self.resolve_topic_name(graph.CHARGE))
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),

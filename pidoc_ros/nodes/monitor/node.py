@@ -79,7 +79,7 @@ class PidocMonitor(GraphNode):
         self._references = ReferenceHistory(PLANT_HISTORY)
         self._windows = WindowPairs(UNPAIRED_LIMIT, PLANT_WAIT_S)
         self._reports = WindowReports()
-        self._drops = Rises()
+        self._rises = Rises()
         self._pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                           graph.DIAGNOSTICS_QOS)
         # the truth first, so that it is matched no later than the samples (`vdp_sim`)
@@ -104,16 +104,16 @@ class PidocMonitor(GraphNode):
         self._sample_bound = values["sample_bound"]
 
     def _on_sample(self, msg: JointStates) -> None:
-        if self._plant.take(sample_from(msg, self._sample_bound)) and self._windows.waiting:
+        if self._plant.add_sample(sample_from(msg, self._sample_bound)) and self._windows.waiting:
             self._report_ready()
 
     def _on_truth(self, msg: JointStates) -> None:
-        if self._truth.take(sample_from(msg, self._sample_bound)) and self._windows.waiting:
+        if self._truth.add_sample(sample_from(msg, self._sample_bound)) and self._windows.waiting:
             self._report_ready()
 
     def _on_command(self, msg: JointStates) -> None:
         """A controller's answer to one sample: the reference it followed, when it had one."""
-        if self._references.take(reference_from(msg)) and self._windows.waiting:
+        if self._references.add_reference(reference_from(msg)) and self._windows.waiting:
             self._report_ready()
 
     def _on_desired(self, msg: JointTrajectory) -> None:
@@ -123,8 +123,9 @@ class PidocMonitor(GraphNode):
         self._take("control", msg)
 
     def _take(self, kind: str, msg: JointTrajectory) -> None:
-        taken, refused = self._windows.take(kind, seconds(msg.header.stamp), window_number(msg),
-                                            trajectory_from(msg), self._plant, time.monotonic())
+        taken, refused = self._windows.add_trajectory(
+            kind, seconds(msg.header.stamp), window_number(msg), trajectory_from(msg),
+            self._plant, time.monotonic())
         if refused is not None:
             self.get_logger().warning(f"refusing {refused}",
                                       throttle_duration_sec=REFUSED_LOG_PERIOD_S)
@@ -152,7 +153,7 @@ class PidocMonitor(GraphNode):
     def _input(self) -> None:
         values = input_values(self._plant, self._truth, self._references, self._windows,
                               self._reports.reports, self._writer)
-        level, message = input_level(self._drops.since_last(*drops(values)))
+        level, message = input_level(self._rises.since_last(*drops(values)))
         self._pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._input_status, level, message, values)]))

@@ -62,8 +62,9 @@ class WindowPairs:
     def waiting(self) -> int:
         return len(self._waiting)
 
-    def take(self, kind: str, start: float, window: int | None, trajectory: Trajectory | str,
-             plant: PlantHistory, now: float) -> tuple[bool, str | None]:
+    def add_trajectory(self, kind: str, start: float, window: int | None,
+                       trajectory: Trajectory | str, plant: PlantHistory,
+                       now: float) -> tuple[bool, str | None]:
         """(whether the trajectory was taken, what was refused and why, for the log); a
         trajectory (or the reason read_trajectory refused it) that came at `now`."""
         problem = trajectory if isinstance(trajectory, str) else \

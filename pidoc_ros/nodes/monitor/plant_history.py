@@ -54,7 +54,7 @@ class PlantHistory(_Stream):
     def oldest(self) -> float:
         return self.t[0] if self.t else -math.inf
 
-    def take(self, sample: Sample | str) -> bool:
+    def add_sample(self, sample: Sample | str) -> bool:
         """Whether a message's sample (or the reason it was refused) gave samples to use."""
         restarted, samples = self._admit(sample)
         if restarted:                                     # the simulator was reset
@@ -88,7 +88,7 @@ class ReferenceHistory(_Stream):
     def __len__(self) -> int:
         return len(self._by_stamp)
 
-    def take(self, command: Sample | str) -> bool:
+    def add_reference(self, command: Sample | str) -> bool:
         """Whether a message's command (or the reason it was refused) gave commands to use."""
         restarted, commands = self._admit(command)
         if restarted:                                     # a new episode

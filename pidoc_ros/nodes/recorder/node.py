@@ -107,7 +107,7 @@ class BagRecorder(GraphNode):
         super().__init__()
         self._bag = bag
         self._topics = Recordings([self.resolve_topic_name(t) for t in topics])
-        self._failures = Rises()
+        self._rises = Rises()
         self._progress = (time.monotonic(), 0)
         self._status_name = graph.status_name(self.get_fully_qualified_name(), RECORDING_TASK)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
@@ -178,7 +178,7 @@ class BagRecorder(GraphNode):
     def _status(self) -> None:
         values = self._topics.status_values(str(self._bag))
         level, message = self._topics.level(
-            bool(self._failures.since_last(values["messages_unwritten"])[0]))
+            bool(self._rises.since_last(values["messages_unwritten"])[0]))
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))

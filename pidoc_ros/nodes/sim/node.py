@@ -70,7 +70,7 @@ class VdpSim(GraphNode):
             "charge": self.create_publisher(JointState, graph.CHARGE, graph.SAMPLE_QOS)}
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS,
                                                       graph.DIAGNOSTICS_QOS)
-        self._publish_failures, self._problems, self._stop = PublishFailures(), Rises(), Stop()
+        self._publish_failures, self._rises, self._stop = PublishFailures(), Rises(), Stop()
         self._waiting_for = p["wait_for_subscribers"]
         self._stepping = Stepping(p, self._publish, self._on_stepping)
         self.create_subscription(Float64, graph.FORCE, self._on_force, graph.FORCE_QOS)
@@ -177,7 +177,7 @@ class VdpSim(GraphNode):
         self._clock_pub.publish(Clock(clock=reached))
         values = status_values(self._stepping, bool(self._waiting_for), self._publish_failures,
                                self._stop)
-        level = status_level(values, self._problems, self._stop)
+        level = status_level(values, self._rises, self._stop)
         self._diagnostics_pub.publish(diagnostic_array(
             reached, [diagnostic_status(self._status_name, *level, values)]))
 

@@ -43,7 +43,7 @@ class LatchedOutbox:
         self.dropped += 1
         return self._waiting.popleft()
 
-    def take(self, last_acknowledged: bool, now: float) -> Due | None:
+    def next_due(self, last_acknowledged: bool, now: float) -> Due | None:
         """The next window to publish now, if one waits and may go: the readers have the last
         (`last_acknowledged`), or it has been out `ack_wait_s`. The caller publishes it."""
         if not self._waiting:

@@ -106,7 +106,7 @@ class PidocNode(GraphNode):
         self._last = None               # the latest Outcome reported: published, or failed
         self._not_trained = {Ending.FAILED: 0, Ending.CANCELLED: 0}
         self._filled_at = -math.inf     # when the last window filled (time.monotonic())
-        self._losses = Rises()
+        self._rises = Rises()
         name = self.get_fully_qualified_name()
         self._status_name = graph.status_name(name, graph.TRAINING_TASK)
         self._model_status = graph.status_name(name, graph.MODEL_TASK)
@@ -159,8 +159,8 @@ class PidocNode(GraphNode):
         for outcome in self._workers.finished():
             self._take(outcome)
         if self._outbox and self._readers_matched():
-            due = self._outbox.take(all(pub.wait_for_all_acked(NO_WAIT) for pub in self._results),
-                                    time.monotonic())
+            due = self._outbox.next_due(
+                all(pub.wait_for_all_acked(NO_WAIT) for pub in self._results), time.monotonic())
             if due is not None:
                 if due.over is not None:
                     self.get_logger().warning(
@@ -225,7 +225,7 @@ class PidocNode(GraphNode):
         if self._last is not None:
             values.update(status.last_window(self._last))
         level, message = status.level(
-            self._last, self._losses.since_last(*status.rising_counts(values)), values["state"])
+            self._last, self._rises.since_last(*status.rising_counts(values)), values["state"])
         self._diagnostics_pub.publish(diagnostic_array(
             self.get_clock().now().to_msg(),
             [diagnostic_status(self._status_name, level, message, values)]))
