@@ -110,7 +110,7 @@ ADAPTIVE_ROWS = (
 
 
 def network_estimate(t, x, x_dot, effort, identify_from: str, seed: int) -> Estimate | str:
-    """The identifying network on one window, as pidoc trains it (`online.worker`)."""
+    """The identifying network on one window, as pidoc trains it (`nodes.trainer.worker`)."""
     from pidoc_ros.core.config import PidocConfig
     from pidoc_ros.core.inverse import IdentifyFit
     from pidoc_ros.core.training import train

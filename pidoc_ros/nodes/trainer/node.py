@@ -155,7 +155,7 @@ class PidocNode(GraphNode):
 
     def _collect(self) -> None:
         """Take finished runs from the worker; publish the next trained window when the
-        outbox lets it go (`online.latched_outbox`)."""
+        outbox lets it go (`latched_outbox`)."""
         for outcome in self._workers.finished():
             self._take(outcome)
         if self._outbox and self._readers_matched():
