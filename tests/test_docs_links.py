@@ -64,3 +64,18 @@ def test_a_broken_link_is_caught(tmp_path):
     page.write_text("[ok](there.md) [ok](there.md#a-heading-with-code) ![gone](gone.png)\n"
                     "[bad](there.md#nowhere)\n\n    [in code](skipped.md)\n")
     assert broken(page) == ["gone.png: no such file", "there.md#nowhere: no heading #nowhere"]
+
+
+def test_a_sudo_in_a_command_block_says_when_it_is_needed():
+    """A reader who is root already (a container) needs no `sudo`: the paragraph before a
+    block that uses it (the prose since the block before) says so."""
+    for page in PAGES:
+        prose, paragraph = [], ""
+        for line in page.read_text().splitlines():
+            if line.startswith("    "):
+                paragraph = " ".join(prose) or paragraph
+                prose = []
+                if line.lstrip().startswith("sudo "):
+                    assert "root" in paragraph, f"{page.name}: {line.strip()}"
+            elif line.strip():
+                prose.append(line)
