@@ -1,10 +1,12 @@
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from pidoc_ros.core.config import PidocConfig
+from pidoc_ros.core.identification import IdentifySettings
 from pidoc_ros.core.plant import simulate
 from pidoc_ros.nodes.trainer import worker as worker_module
 from pidoc_ros.nodes.trainer.windowing import Window
@@ -83,6 +85,29 @@ def test_any_error_in_a_window_is_reported_and_the_next_one_trains(worker, monke
     assert failed.result is None and failed.trajectory is None
     worker.submit(job(1))
     assert outcome(worker).ending is Ending.TRAINED
+
+
+def test_an_error_in_the_network_estimate_fails_that_window_and_the_next_one_trains(
+        worker, monkeypatch):
+    """The estimate of an identifying window is taken inside the run's guard too: a raise
+    there is that window's failure, not the end of the training thread."""
+    real_estimate = worker_module.IdentifyFit.estimate
+    calls = []
+
+    def failing_once(fit, result):
+        calls.append(1)
+        if len(calls) == 1:
+            raise FloatingPointError("the residual overflowed")
+        return real_estimate(fit, result)
+    monkeypatch.setattr(worker_module.IdentifyFit, "estimate", failing_once)
+    identifying = IdentifySettings(estimators=("pinn",))
+    worker.submit(replace(job(0), identify=identifying))
+    failed = outcome(worker)
+    assert (failed.ending, failed.error) == (Ending.FAILED,
+                                             "FloatingPointError: the residual overflowed")
+    worker.submit(replace(job(1), identify=identifying))
+    trained = outcome(worker)
+    assert trained.ending is Ending.TRAINED and set(trained.estimates) == {"pinn"}
 
 
 def test_a_warm_start_begins_from_the_previous_windows_weights(worker):

@@ -190,21 +190,21 @@ class TrainingWorker(OneAtATime):
         shape = (cfg.layers, cfg.neurons, cfg.dtype, job.identify is None)
         warm = job.warm_start and self._warm is not None and self._warm[0] == shape
         theta0 = self._warm[1] if warm else None
+        # whatever a window does, the next one still trains
         try:
             fit = job.fit()
             result = train(fit, theta0=theta0, cancel=self._cancel,
                            progress=lambda i, loss: setattr(self, "progress", (i, loss)))
-            trajectory = None if result.cancelled else fit.trajectory(result.theta)
-        except Exception as error:         # whatever a window does, the next one still trains
+            if result.cancelled:
+                return Outcome(job, result, None, Ending.CANCELLED, started, time.monotonic())
+            trajectory = fit.trajectory(result.theta)
+            estimates = None if job.identify is None else {"pinn": fit.estimate(result)}
+        except Exception as error:
             return Outcome(job, None, None, Ending.FAILED, started, time.monotonic(),
                            error=f"{type(error).__name__}: {error}")
-        if result.cancelled:
-            return Outcome(job, result, None, Ending.CANCELLED, started, time.monotonic())
         self._warm = (shape, result.theta)
-        outcome = Outcome(job, result, trajectory, Ending.TRAINED, started, time.monotonic())
-        if job.identify is not None:
-            outcome.estimates = {"pinn": fit.estimate(result)}
-        return outcome
+        return Outcome(job, result, trajectory, Ending.TRAINED, started, time.monotonic(),
+                       estimates=estimates)
 
 
 class WindowWorkers:
