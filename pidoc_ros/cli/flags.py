@@ -1,6 +1,5 @@
 """Command-line flags made from settings: the name with dashes, the setting's default, rule
-and help, so that no command retypes them; a parser whose errors are one line; and the check
-of the security settings that a command starting a graph makes first."""
+and help, so that no command retypes them."""
 from __future__ import annotations
 
 import argparse
