@@ -176,11 +176,12 @@ def test_a_domain_fast_dds_cannot_open_is_refused(tmp, command):
 
 
 @pytest.mark.graph
-def test_an_exported_domain_fast_dds_cannot_open_is_refused(tmp):
+@pytest.mark.parametrize("module", ["pidoc_ros.cli.demo", "pidoc_ros.cli.compare"])
+def test_an_exported_domain_fast_dds_cannot_open_is_refused(tmp, module):
     env = {**os.environ, "ROS_DOMAIN_ID": "300"}
-    assert refusal(["pidoc_ros.cli.demo"], tmp, env) == (
-        "pidoc-demo: error: ROS_DOMAIN_ID 300 is not a ROS domain Fast DDS can open: give "
-        "one from 0 to 232 (see --help)")
+    assert refusal([module], tmp, env) == (
+        f"{PROG[module]}: error: ROS_DOMAIN_ID 300 is not a ROS domain Fast DDS can open: "
+        "give one from 0 to 232 (see --help)")
     assert tree(tmp) == ["a_dir", "file.txt"]
 
 

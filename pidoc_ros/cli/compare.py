@@ -42,13 +42,14 @@ from pidoc_ros.paper.sweep import SweepProgress
 from .compare_tables import tables_text, write_figure
 from .episodes import MODEL_WAIT_S, LoopSpec, run_loop, window_figures
 from .flags import add_setting_flags, check_setting_flags
-from .processes import Child, chosen_domain, start, stop_all
+from .processes import Child, start, stop_all
 from .refusals import (
     COMPARE_RUN,
     LAST_ROS_DOMAIN,
     check_domain,
     check_output_directory,
     check_security,
+    checked_domain,
 )
 
 AMPLITUDE = 2.0
@@ -283,7 +284,8 @@ def run_rows(runs: list[tuple[Row, int]], args: argparse.Namespace, base_domain:
                                                         running.values()))):
             slot = min(set(range(args.jobs)) - set(running))
             run = pending.pop(0)
-            running[slot] = (run, _row_child(*run, args, (base_domain + slot) % 233))
+            domain = (base_domain + slot) % (LAST_ROS_DOMAIN + 1)
+            running[slot] = (run, _row_child(*run, args, domain))
         if stopping.is_set():
             for _run, child in running.values():
                 if child.process.poll() is None:
@@ -458,7 +460,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     rows = _check(parser, args)
     check_security(parser)
-    if args.domain_id is not None:
+    if args.scheduler is None:
+        base_domain = checked_domain(parser, args.domain_id, 101)
+    elif args.domain_id is not None:
         check_domain(parser, args.domain_id, "--domain-id")
     check_output_directory(parser, "--output-dir", args.output_dir, COMPARE_RUN)
     if args.run_row is not None:
@@ -469,7 +473,6 @@ def main(argv=None) -> int:
            f"row with a network)"
     started = time.monotonic()
     if args.scheduler is None:
-        base_domain = args.domain_id if args.domain_id is not None else chosen_domain(101)
         print(f"{plan}, {args.jobs} at a time from ROS domain {base_domain}; results in "
               f"{args.output_dir}", flush=True)
         stopping = stop_on_signals()

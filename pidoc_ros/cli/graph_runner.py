@@ -20,14 +20,13 @@ from pidoc_ros.ros import tables
 from .flags import check_setting_flags
 from .processes import (
     Child,
-    chosen_domain,
     node_child,
     reports_out,
     status_values,
     stop_all,
 )
 from .progress import TrainingProgress
-from .refusals import check_device, check_domain, check_output_directory, check_security
+from .refusals import check_device, check_output_directory, check_security, checked_domain
 
 TURN_S = 0.2
 HEARD_FROM_WAIT_S = 10.0          # longest the demo waits, once done, to hear from the sim
@@ -302,9 +301,7 @@ def begin(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list
     if args.windows < 1:
         parser.error(f"--windows must be >= 1 (got {args.windows})")
     check_setting_flags(parser, args, flags)
-    domain, given_as = (args.domain_id, "--domain-id") if args.domain_id is not None else \
-        (chosen_domain(1), "ROS_DOMAIN_ID")
-    check_domain(parser, domain, given_as)
+    domain = checked_domain(parser, args.domain_id, 1)
     check_device(parser, args.device)
     out = output_directory(args.output_dir, kind)
     check_output_directory(parser, "--output-dir", out, kind)

@@ -14,6 +14,8 @@ from pidoc_ros.core.files import why_unwritable
 from pidoc_ros.core.security import security_refusal
 from pidoc_ros.lifecycle import ExitCode
 
+from .processes import chosen_domain
+
 LAST_ROS_DOMAIN = 232                # the highest ROS_DOMAIN_ID Fast DDS takes on Linux
 SUMMARY = "summary.json"             # how a graph command's run went; its "run" names the kind
 DEMO_RUN, CLOSED_LOOP_RUN, ADAPTIVE_RUN, HOSTS_RUN = "demo", "closed_loop", "adaptive", "hosts"
@@ -52,6 +54,15 @@ def run_kind(directory: Path) -> str | None:
             return "unknown"
     return next((kind for kind, name in RUN_FILES.items()
                  if name != SUMMARY and (directory / name).is_file()), None)
+
+
+def checked_domain(parser: argparse.ArgumentParser, given: int | None, base: int) -> int:
+    """--domain-id if given, else the exported ROS_DOMAIN_ID or one picked from the pid
+    (`chosen_domain`), refused where Fast DDS cannot open it."""
+    domain, given_as = (given, "--domain-id") if given is not None else \
+        (chosen_domain(base), "ROS_DOMAIN_ID")
+    check_domain(parser, domain, given_as)
+    return domain
 
 
 def check_domain(parser: argparse.ArgumentParser, domain: int, given_as: str) -> None:
